@@ -35,7 +35,15 @@ from sysid.data import _freeze, thaw
 from sysid.errors import DataError, DimensionError, FileFormatError
 from sysid.io import MODEL_FORMAT, read_json, write_json
 
-__all__ = ["IdentifiedModel", "statespace", "minimal_realization", "save_model", "load_model", "load_statespace"]
+__all__ = [
+    "IdentifiedModel",
+    "statespace",
+    "minimal_realization",
+    "tf_to_ss",
+    "save_model",
+    "load_model",
+    "load_statespace",
+]
 
 
 def _mat(name: str, a: ArrayLike | None, shape: tuple[int, int]) -> NDArray[np.float64]:
@@ -168,6 +176,56 @@ def minimal_realization(sys: control.StateSpace, *, rtol: float = 1e-12) -> cont
         return sys
     return statespace(Am, Bm, Cm, D, sys.dt, input_names=sys.input_labels, output_names=sys.output_labels,
                       name=sys.name)
+
+
+def _trim_leading(c: NDArray[np.float64], rtol: float) -> NDArray[np.float64]:
+    """Drop leading polynomial coefficients that are rounding residue (below ``rtol`` of the largest)."""
+    c = np.atleast_1d(np.asarray(c, dtype=float))
+    big = float(np.max(np.abs(c))) if c.size else 0.0
+    k = 0
+    while k < c.size - 1 and abs(c[k]) <= rtol * big:
+        k += 1
+    return c[k:]
+
+
+def tf_to_ss(tf: control.TransferFunction, *, rtol: float = 1e-12) -> control.StateSpace:
+    """A state-space realisation of a (MIMO) transfer function, without slycot.
+
+    python-control converts a MIMO transfer function only through slycot (``TD04AD``), and refuses
+    an element whose numerator has a leading coefficient of rounding size (``1e-18 s^5`` over a
+    quartic: "non-proper"). Here each element's leading coefficients below ``rtol`` of its largest
+    are dropped, each element is realised by :func:`scipy.signal.tf2ss` (controllable canonical
+    form), the elements are stacked (a block per input column, outputs summed), and the result is
+    reduced by :func:`minimal_realization`. ``dt`` and the signal names are kept.
+    """
+    import scipy.signal
+
+    ny, nu = tf.noutputs, tf.ninputs
+    blocks: list[tuple[int, int, NDArray[np.float64], ...]] = []
+    for i in range(ny):
+        for j in range(nu):
+            num = _trim_leading(tf.num[i][j], rtol)
+            den = _trim_leading(tf.den[i][j], rtol)
+            if num.size > den.size:
+                raise DimensionError(f"element ({i}, {j}) of the transfer function is improper; it has no realisation")
+            if not np.any(num):
+                blocks.append((i, j, np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.zeros((1, 1))))
+                continue
+            a, b, c, d = scipy.signal.tf2ss(num, den)
+            blocks.append((i, j, a, b, c, d))
+    n = sum(blk[2].shape[0] for blk in blocks)
+    A, B, C, D = np.zeros((n, n)), np.zeros((n, nu)), np.zeros((ny, n)), np.zeros((ny, nu))
+    k = 0
+    for i, j, a, b, c, d in blocks:
+        m = a.shape[0]
+        A[k : k + m, k : k + m] = a
+        B[k : k + m, j] = b[:, 0]
+        C[i, k : k + m] = c[0]
+        D[i, j] += d[0, 0]
+        k += m
+    dt = tf.dt if tf.dt is not None else 0
+    sys = statespace(A, B, C, D, dt, input_names=tf.input_labels, output_names=tf.output_labels)
+    return minimal_realization(sys)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

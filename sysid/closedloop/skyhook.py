@@ -64,7 +64,7 @@ from sysid.closedloop.controllers import Controller, Model, _sys_of, design_mode
 from sysid.closedloop.runner import LoopRun, simulate_plant
 from sysid.data import Experiment
 from sysid.errors import OptionError, SolverError
-from sysid.models import minimal_realization
+from sysid.models import tf_to_ss
 
 __all__ = [
     "LEAK",
@@ -381,7 +381,7 @@ def skyhook_controller(
     Kref, Kd_, KF = _paths(gains, Kv, a, p.A)
     K = control.tf([[Kd_.num[0][0], (Kref * G).num[0][0], KF.num[0][0]]],
                    [[Kd_.den[0][0], (Kref * G).den[0][0], KF.den[0][0]]])  # fmt: skip
-    Kd = control.c2d(minimal_realization(control.tf2ss(K)), dm.dt, "tustin")
+    Kd = control.c2d(tf_to_ss(K), dm.dt, "tustin")
     Ak, Bk, Ck, Dk = (np.asarray(M, dtype=float) for M in (Kd.A, Kd.B, Kd.C, Kd.D))
     nk = Ak.shape[0]
     lim = plant.input_limits[[plant.index("input", "i")]] if u_limits is None else u_limits

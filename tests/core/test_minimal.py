@@ -6,14 +6,17 @@ import control
 import numpy as np
 import pytest
 
-from sysid.models import minimal_realization, statespace
+from sysid.models import minimal_realization, statespace, tf_to_ss
 
 
 def _with_hidden_modes(seed: int, n_min: int, n_unreach: int, n_unobs: int, dt: float):
     """A minimal random system padded with unreachable and unobservable modes, in a random basis."""
-    rng = np.random.default_rng(seed)
-    core = control.drss(n_min, 2, 2) if dt else control.rss(n_min, 2, 2)
-    A1, B1, C1, D = (np.asarray(m) for m in (core.A, core.B, core.C, core.D))
+    rng = np.random.default_rng(seed)  # (control.rss draws from numpy's global state: not reproducible)
+    poles = rng.uniform(-0.9, 0.9, n_min) if dt else -rng.uniform(0.5, 5, n_min)
+    T1 = rng.standard_normal((n_min, n_min))
+    A1 = T1 @ np.diag(poles) @ np.linalg.inv(T1)
+    B1, C1, D = rng.standard_normal((n_min, 2)), rng.standard_normal((2, n_min)), rng.standard_normal((2, 2))
+    core = statespace(A1, B1, C1, D, dt)
     nu, nr = n_unreach, n_unobs
     n = n_min + nu + nr
     A = np.zeros((n, n))
@@ -74,7 +77,18 @@ def test_keeps_a_double_integrator_of_one_channel():
     # slow ones, realised by tf2ss (ill-conditioned); removing a near-zero mode would change the
     # low-frequency gain by orders of magnitude
     K = control.tf([[[1.0], [1.0, 0.5, 1.0e-2], [1.0e-4]]], [[[1.0, 2.0], [1.0, 0.0, 0.0], [1.0, 500.0]]])
-    sys = control.tf2ss(K)
-    m = minimal_realization(sys)
+    m = tf_to_ss(K)  # (control.tf2ss needs slycot for a MIMO transfer function)
     for w in (0.01, 1.0, 100.0):
-        np.testing.assert_allclose(np.abs(np.asarray(m(1j * w))), np.abs(np.asarray(sys(1j * w))), rtol=1e-6)
+        np.testing.assert_allclose(np.abs(np.asarray(m(1j * w))), np.abs(np.asarray(K(1j * w))), rtol=1e-6)
+    assert m.nstates == 4  # each element's own poles, s + 2, s^2 and s + 500, and no more
+
+
+def test_tf_to_ss_drops_rounding_residue_in_leading_coefficients():
+    # the skyhook design's K_ref G element: 1e-18 s^5 + ... over a quartic (control.tf2ss: "non-proper")
+    num = [1.1e-18, -6.2e-4, -9.8e-2, -5.97, -55.9, -26.7]
+    den = [1.0, 10.68, 58.19, 1.159, 0.0]
+    K = control.tf([[num]], [[den]])
+    m = tf_to_ss(K)
+    assert m.nstates == 4
+    for w in (0.1, 10.0):
+        np.testing.assert_allclose(np.asarray(m(1j * w)), np.asarray(K(1j * w)), rtol=1e-9)

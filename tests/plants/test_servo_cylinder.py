@@ -16,6 +16,7 @@ from plants.base import Integrator
 from plants.rig import Excitation, Sensor, excitation_signal, experiment, run_experiment
 from plants.servo_cylinder import ServoCylinder, ServoCylinderParams, equilibrium
 from sysid.errors import OptionError, PlantError
+from sysid.models import minimal_realization
 
 DT = 1e-3
 
@@ -148,7 +149,7 @@ def test_force_zeros_are_the_load_poles_and_cancel_in_position(plant, op):
     # x = F / (m s^2 + b s + k): the cascade has the load poles twice over, and they cancel
     cascade = control.series(sys[1, 0], control.tf2ss(control.tf([1.0], [p.m, p.b, p.k])))
     assert cascade.nstates == 8
-    minimal = control.minreal(cascade, tol=1e-6, verbose=False)
+    minimal = minimal_realization(cascade, rtol=1e-6)
     assert minimal.nstates == 6
     w = np.logspace(-1, 4, 40)
     np.testing.assert_allclose(np.squeeze(minimal(1j * w)), np.squeeze(sys[0, 0](1j * w)), rtol=1e-6)
