@@ -94,20 +94,44 @@ def _balanced(A: Array, B: Array, C: Array) -> tuple[Array, Array, Array]:
     return A * (t[None, :] / t[:, None]), B / t[:, None], C * t[None, :]
 
 
-def transmission_zeros(sys: control.StateSpace, input: str, output: str) -> CArray:
+def transmission_zeros(sys: control.StateSpace, input: str, output: str, *, rtol: float = 1e-10) -> CArray:
     """Finite zeros of the SISO channel ``input -> output`` of a continuous model [1/s].
 
-    The finite generalised eigenvalues of the Rosenbrock pencil
-    ``([[A, B], [C, D]], [[I, 0], [0, 0]])`` (Emami-Naeini & Van Dooren, *Automatica* 18, 1982),
-    computed on the diagonally balanced model; sorted by real then imaginary part.
+    The eigenvalues of the zero dynamics (Isidori, *Nonlinear Control Systems*, 3rd ed., 1995,
+    section 4.3; linear case), computed on the diagonally balanced model. With ``D != 0`` they are
+    the eigenvalues of ``A - B D^-1 C``. With ``D = 0`` and relative degree ``r`` (the first
+    Markov parameter ``C A^(r-1) B`` above ``rtol`` of ``||C A^(r-1)|| ||B||``), the largest
+    subspace in ``ker C`` that feedback can hold invariant is ``V = ker [C; C A; ...; C A^(r-1)]``,
+    the feedback ``F = -(C A^(r-1) B)^-1 C A^r`` holds it, and the zeros are the eigenvalues of
+    ``Q' (A + B F) Q`` with ``Q`` an orthonormal basis of ``V``: ``n - r`` zeros, exactly as many as
+    the channel has. (The finite eigenvalues of the Rosenbrock pencil give the same zeros, but the
+    pencil's Jordan blocks at infinity split under rounding into spurious finite zeros of size
+    ``||A|| eps^(-1/(r+1))``.) Sorted by real then imaginary part.
     """
     A, B, C, D = _channel(sys, input, output)
     A, B, C = _balanced(A, B, C)
     n = A.shape[0]
-    M = np.block([[A, B], [C, D]])
-    E = scipy.linalg.block_diag(np.eye(n), np.zeros((1, 1)))
-    w = scipy.linalg.eigvals(M, E)
-    z = w[np.isfinite(w) & (np.abs(w) < 1e12)]
+    if n == 0:
+        return np.zeros(0, dtype=complex)
+    if D[0, 0] != 0.0:
+        z = scipy.linalg.eigvals(A - B @ C / D[0, 0])
+        return z[np.lexsort((z.imag, z.real))]
+    rows, CAk = [], C.copy()
+    for _ in range(n):
+        h = float((CAk @ B)[0, 0])
+        if abs(h) > rtol * np.linalg.norm(CAk) * np.linalg.norm(B):
+            break
+        rows.append(CAk / max(np.linalg.norm(CAk), np.finfo(float).tiny))
+        CAk = CAk @ A
+    else:
+        raise SolverError(f"the channel {input} -> {output} is identically zero; it has no zeros to compute")
+    r = len(rows) + 1
+    if r == n:
+        return np.zeros(0, dtype=complex)
+    O = np.vstack([*rows, CAk / np.linalg.norm(CAk)])  # [C; C A; ...; C A^(r-1)], rows normalised
+    Q = scipy.linalg.null_space(O)
+    F = -(CAk @ A) / h  # -(C A^(r-1) B)^-1 C A^r
+    z = scipy.linalg.eigvals(Q.T @ (A + B @ F) @ Q)
     return z[np.lexsort((z.imag, z.real))]
 
 

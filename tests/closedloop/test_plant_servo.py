@@ -57,12 +57,37 @@ def test_force_loop_zeros_are_the_load_poles(servo, linear, r2):
     np.testing.assert_allclose(np.abs(load.imag), math.sqrt(4 * p.m * p.k - p.b**2) / (2 * p.m), rtol=1e-12)
     for sys in (linear, r2):
         z = fp.transmission_zeros(sys, "i", "F")
-        # PLANTS.md: exactly the load poles (-6.458 +/- 25.007j); the pencil's eigenvalues on the
-        # balanced 6-state model are accurate to about 1e-9 of the largest pole (5060 1/s)
+        # PLANTS.md: exactly the load poles (-6.458 +/- 25.007j); the zero dynamics of the balanced
+        # 6-state model are accurate to about 1e-9 of the largest pole (5060 1/s)
         assert z.size == 2
         np.testing.assert_allclose(np.sort_complex(z), np.sort_complex(load), rtol=1e-7)
     # the position channel has no finite zeros: the load poles cancel (PLANTS.md)
     assert fp.transmission_zeros(linear, "i", "x").size == 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("r", [1, 2, 3, 4])
+def test_transmission_zeros_of_badly_scaled_channels(seed, r):
+    """Known zeros of relative degree 1..4, realised in states scaled 1e-5..1e5 (metres beside
+    pascals): as many zeros as the channel has and no spurious ones from the infinite structure."""
+    import control
+    import scipy.signal
+
+    rng = np.random.default_rng(seed)
+    n = 6
+    zeros = -rng.uniform(1.0, 50.0, n - r)
+    poles = -rng.uniform(1.0, 5000.0, n)
+    a, b, c, d = scipy.signal.tf2ss(3.7 * np.poly(zeros), np.poly(poles))
+    t = np.logspace(-5, 5, n)
+    sys = control.ss(a * (t[None, :] / t[:, None]), b / t[:, None], c * t[None, :], d, inputs=["u"], outputs=["y"])
+    z = fp.transmission_zeros(sys, "u", "y")
+    assert z.size == n - r
+    np.testing.assert_allclose(np.sort(z.real), np.sort(zeros), rtol=1e-6)
+    # a feedthrough channel: the zeros of A - B C / D
+    sys_d = control.ss(a, b, c, [[2.0]], inputs=["u"], outputs=["y"])
+    expected = np.roots(np.polyadd(3.7 * np.poly(zeros), 2.0 * np.poly(poles)))
+    np.testing.assert_allclose(np.sort_complex(fp.transmission_zeros(sys_d, "u", "y")), np.sort_complex(expected),
+                               rtol=1e-6)  # fmt: skip
 
 
 def test_p_force_control_breaks_away_near_9e_5(linear, r2):
@@ -147,6 +172,16 @@ def test_position_pid_places_the_poles_and_validates(servo, r2):
 def test_force_position_rejects(r2, call, match):
     with pytest.raises(OptionError, match=match):
         call(r2)
+
+
+def test_zeros_of_a_zero_channel_are_refused():
+    import control
+
+    from sysid.errors import SolverError
+
+    sys = control.ss([[-1.0, 0.0], [0.0, -2.0]], [[1.0], [0.0]], [[0.0, 1.0]], [[0.0]], inputs=["u"], outputs=["y"])
+    with pytest.raises(SolverError, match="identically zero"):
+        fp.transmission_zeros(sys, "u", "y")
 
 
 def test_discrete_models_are_refused(servo):

@@ -12,7 +12,13 @@ from plants.base import Integrator
 from plants.quarter_car import QuarterCar, QuarterCarParams, road_height, skyhook_reference
 from plants.rig import Excitation, excitation_signal, experiment, run_experiment
 from plants.servo_cylinder import ServoCylinder
+from sysid.closedloop.force_position import transmission_zeros
 from sysid.errors import OptionError, PlantError
+
+
+def _zeros(siso):
+    """Finite zeros of a SISO model (Rosenbrock pencil; control.zeros without slycot finds spurious ones)."""
+    return transmission_zeros(siso, siso.input_labels[0], siso.output_labels[0])
 
 DT = 1e-3
 
@@ -94,7 +100,7 @@ def test_poles_match_plants_md(car, op):
 def test_force_zeros_are_the_passive_car_poles(car, op):
     p = car.params
     sys = _scaled(car.linearize(op), car)
-    zF = control.zeros(sys[4, 0])
+    zF = _zeros(sys[4, 0])
     _near(zF, [-1.47 + 7.20j, -1.47 - 7.20j, -9.58 + 58.03j, -9.58 - 58.03j])
     passive = np.array([
         [0, 1, 0, 0],
@@ -108,7 +114,7 @@ def test_force_zeros_are_the_passive_car_poles(car, op):
 
 def test_deflection_zeros_are_the_rigid_car_on_its_tyre(car, op):
     p = car.params
-    zd = control.zeros(_scaled(car.linearize(op), car)[0, 0])
+    zd = _zeros(_scaled(car.linearize(op), car)[0, 0])
     _near(zd, [-0.143 + 23.33j, -0.143 - 23.33j])
     # d = 0 leaves both masses moving together on the tyre: (ms + mu) s^2 + bt s + kt
     _near(zd, np.roots([p.ms + p.mu, p.bt, p.kt]), rel=1e-6)
