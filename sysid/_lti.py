@@ -27,7 +27,7 @@ Other helpers
   ``compare(..., 'InitialCondition', 'estimate')``), each output weighted by the inverse of its
   standard deviation (:func:`output_weights`), accumulated block by block so memory stays
   O(nx^2) whatever the length.
-- :class:`QRAccumulator`: the R factor of a tall matrix given as blocks of rows (LAPACK ``dgeqrf``
+- :class:`QRAccumulator`: the R factor of a tall matrix given as blocks of rows (LAPACK ``dgeqrt``
   of ``[R_prev; block]``), O(ncols^2) memory.
 - :func:`prepare` and :func:`finish`: the operating point, detrending and excitation checks before
   identification, and the assembly of the :class:`~sysid.models.IdentifiedModel` after it.
@@ -92,34 +92,39 @@ class Recursion:
 
     Notes
     -----
-    Built once per matrix (a balanced real Schur decomposition ``F = Z T Z^-1``, ``Z`` orthogonal up
-    to a diagonal scaling, and, per 2x2 block, a 2x2 eigenproblem) and
-    reused for every forcing, so a batch of forcings (a Jacobian's columns, the columns of a
-    free-response matrix) costs one pass of :func:`scipy.signal.lfilter` per block.
+    Built once per matrix and reused for every forcing. :meth:`trajectory` (one forcing, with
+    its outputs) runs the compiled recursion :func:`sysid._kernels.state_run` on the diagonally
+    balanced ``F``. :meth:`run` and :meth:`run_schur` (a batch of forcings: a Jacobian's columns,
+    the columns of a free-response matrix) work in a balanced real Schur basis ``F = Z T Z^-1``
+    (``Z`` orthogonal up to a diagonal scaling, and, per 2x2 block, a 2x2 eigenproblem), at one
+    pass of :func:`scipy.signal.lfilter` per block for the whole batch; that decomposition is
+    computed on first use.
     """
 
-    __slots__ = ("n", "F", "Z", "Zinv", "T", "blocks")
+    __slots__ = ("n", "F", "_Fb", "_scale", "_schur")
 
     def __init__(self, F: NDArray[np.float64]) -> None:
         F = np.asarray(F, dtype=np.float64)
         self.n = F.shape[0]
         self.F = F
+        self._schur: tuple[Any, ...] | None = None
         if self.n == 0:
-            self.Z = np.zeros((0, 0))
-            self.Zinv = np.zeros((0, 0))
-            self.T = np.zeros((0, 0))
-            self.blocks: list[tuple[int, int, complex, Any, Any]] = []
+            self._Fb, self._scale = F.reshape(0, 0), np.ones(0)
+            self._schur = (np.zeros((0, 0)), np.zeros((0, 0)), np.zeros((0, 0)), [])
             return
         # balance first (LAPACK dgebal, diagonal scaling by powers of 2, exact): a badly scaled
         # matrix, such as the observer form of an ARX model whose outputs are in Pa and rad
         # (entries from 1e-3 to 1e8), has Schur diagonals far from its eigenvalues without it
-        # (Golub & Van Loan, sec. 7.5.7); F = S Fb S^-1, Fb = Zb T Zb^T, so F = Z T Z^-1 with
-        # Z = S Zb and Z^-1 = Zb^T S^-1
+        # (Golub & Van Loan, sec. 7.5.7); F = S Fb S^-1
         Fb, (scale, _) = scipy.linalg.matrix_balance(F, permute=False, separate=True)
-        T, Zb = scipy.linalg.schur(Fb, output="real")
-        self.T = T
-        self.Z = scale[:, None] * Zb
-        self.Zinv = Zb.T / scale[None, :]
+        self._Fb, self._scale = np.ascontiguousarray(Fb), scale
+
+    def _decompose(self) -> tuple[Any, ...]:
+        """``(Z, Zinv, T, blocks)``: Fb = Zb T Zb^T, so F = Z T Z^-1 with Z = S Zb, Z^-1 = Zb^T S^-1."""
+        if self._schur is not None:
+            return self._schur
+        scale = self._scale
+        T, Zb = scipy.linalg.schur(self._Fb, output="real")
         blocks = []
         i = 0
         n = self.n
@@ -135,7 +140,28 @@ class Recursion:
             else:
                 blocks.append((i, 1, complex(T[i, i]), None, None))
                 i += 1
-        self.blocks = blocks
+        self._schur = (scale[:, None] * Zb, Zb.T / scale[None, :], T, blocks)
+        return self._schur
+
+    @property
+    def Z(self) -> NDArray[np.float64]:
+        """The Schur basis: ``F = Z T Z^-1``."""
+        return self._decompose()[0]
+
+    @property
+    def Zinv(self) -> NDArray[np.float64]:
+        """``Z^-1``."""
+        return self._decompose()[1]
+
+    @property
+    def T(self) -> NDArray[np.float64]:
+        """The quasi-upper-triangular real Schur form of the balanced ``F``."""
+        return self._decompose()[2]
+
+    @property
+    def blocks(self) -> list[tuple[int, int, complex, Any, Any]]:
+        """Diagonal blocks of ``T``: ``(start, size, eigenvalue, eigenvector, left row)``."""
+        return self._decompose()[3]
 
     def run(self, w: NDArray[np.float64], x_prev: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """States for forcing ``w`` of shape (n, m, N) (time last); ``x_prev`` (n, m) is ``x[-1]``.
@@ -179,39 +205,39 @@ class Recursion:
     ) -> NDArray[np.float64]:
         """Run ``x[t+1] = F x[t] + G v[t]`` from ``x[0] = x0`` (``v`` is (N, nv)).
 
-        Returns the states (N, n), or with ``H``, ``J`` the outputs ``H x[t] + J v[t]`` (N, ny),
-        computed block by block while the block is in cache.
+        Returns the states (N, n), or with ``H``, ``J`` the outputs ``H x[t] + J v[t]`` (N, ny).
+        The recursion runs compiled (:func:`sysid._kernels.state_run`) in the balanced
+        coordinates ``S^-1 x`` (``F = S Fb S^-1``).
         """
+        from sysid._kernels import state_run
+
         n, N = self.n, v.shape[0]
-        out = np.empty((N, n if H is None else H.shape[0]))
-        step = int(min(16384, max(256, 2**18 // max(n, 1))))
-        GZ = self.Zinv @ G
-        HZ = None if H is None else H @ self.Z
-        zprev = None
-        for a in range(0, N, step):
-            b = min(N, a + step)
-            ws = np.empty((n, 1, b - a))
-            if a == 0:
-                ws[:, 0, 0] = self.Zinv @ x0
-                ws[:, 0, 1:] = GZ @ v[: b - 1].T
-            else:
-                ws[:, 0, :] = GZ @ v[a - 1 : b - 1].T
-            zs = self._run_schur(ws, zprev)
-            zprev = zs[:, :, -1]
-            if HZ is None:
-                out[a:b] = (self.Z @ zs[:, 0, :]).T
-            else:
-                out[a:b] = (HZ @ zs[:, 0, :] + J @ v[a:b].T).T
+        s = self._scale
+        v = np.ascontiguousarray(v, dtype=np.float64)
+        if n == 0:
+            return np.zeros((N, 0)) if H is None else v @ np.asarray(J, dtype=np.float64).T
+        Gb = np.ascontiguousarray(np.asarray(G, dtype=np.float64).reshape(n, -1) / s[:, None])
+        xb = np.ascontiguousarray(np.asarray(x0, dtype=np.float64).reshape(n) / s)
+        if H is None:
+            out = np.empty((N, n))
+            if N:
+                state_run(self._Fb, Gb, v, xb, np.zeros((0, n)), np.zeros((0, v.shape[1])), True, out)
+            return out * s[None, :]
+        Hb = np.ascontiguousarray(np.asarray(H, dtype=np.float64) * s[None, :])
+        Jc = np.ascontiguousarray(J, dtype=np.float64)
+        out = np.empty((N, Hb.shape[0]))
+        if N:
+            state_run(self._Fb, Gb, v, xb, Hb, Jc, False, out)
         return out
 
     def _run_schur(self, ws: NDArray[np.float64], zprev: NDArray[np.float64] | None) -> NDArray[np.float64]:
         """The recursion in Schur coordinates on one time block (``ws`` is overwritten)."""
         n = self.n
-        T = self.T
+        _, _, T, blocks = self._decompose()
         if zprev is not None:
             ws[:, :, 0] += T @ zprev  # x[0] = F x[-1] + w[0]
         zs = np.empty_like(ws)
-        for i, size, lam, v, wrow in reversed(self.blocks):
+        for i, size, lam, v, wrow in reversed(blocks):
             g = ws[i : i + size]
             j = i + size
             if j < n:
@@ -551,22 +577,31 @@ def block_rows(ncols: int) -> int:
     return int(min(16384, max(2048, 2**20 // max(ncols, 1))))
 
 
+#: WY block size for ``dgeqrt`` in :class:`QRAccumulator` (32 measured fastest of 8..80 on 80 columns)
+QR_BLOCK = 32
+
+
 class QRAccumulator:
     """Upper-triangular ``R`` (ncols x ncols) with ``M^T M = R^T R`` for ``M`` given as row blocks.
 
-    Each block is factored together with the current ``R`` (``qr([R; block])``, LAPACK
-    ``dgeqrf``), so memory is O(ncols^2 + block) and ``M`` is never formed. ``R`` equals the R
-    factor of a Householder QR of ``M`` up to the signs of its rows.
+    Each block is factored together with the current ``R`` (``qr([R; block])``), so memory is
+    O(ncols^2 + block) and ``M`` is never formed. ``R`` equals the R factor of a Householder QR
+    of ``M`` up to the signs of its rows. The factorisation is LAPACK ``dgeqrt`` (compact WY form
+    with the recursive panel factorisation ``dgeqrt3``, Elmroth & Gustavson, *IBM J. Res. Dev.*
+    44, 2000), which on these tall, narrow blocks takes half the time of ``dgeqrf``'s
+    column-by-column panels (bench/bench_identification.py: 0.9 ms against 1.7 ms for
+    2000 x 80, single-threaded); the triangular-pentagonal ``dtpqrt``, which skips the zeros
+    below ``R``, measured slower still than ``dgeqrt``.
     """
 
-    __slots__ = ("c", "b", "_buf", "_R", "_lwork", "rows")
+    __slots__ = ("c", "b", "_buf", "_R", "_nb", "rows")
 
     def __init__(self, ncols: int, *, rows_per_block: int | None = None) -> None:
         self.c = int(ncols)
         self.b = int(rows_per_block or block_rows(self.c))
         self._buf = np.zeros((self.c + self.b, self.c), order="F")
         self._R = np.zeros((self.c, self.c))
-        self._lwork = int(scipy.linalg.lapack.dgeqrf_lwork(self.c + self.b, self.c)[0])
+        self._nb = max(1, min(QR_BLOCK, self.c))  # the WY block size of dgeqrt
         self.rows = 0
 
     def block(self, nrows: int) -> NDArray[np.float64]:
@@ -580,10 +615,11 @@ class QRAccumulator:
         c = self.c
         self._buf[:c] = self._R
         a = self._buf if nrows == self.b else np.asfortranarray(self._buf[: c + nrows])
-        qr, _, _, info = scipy.linalg.lapack.dgeqrf(a, lwork=self._lwork, overwrite_a=1)
-        if info != 0:
-            raise IdentificationError(f"LAPACK dgeqrf failed (info={info}); the data hold non-finite values")
-        self._R = np.triu(qr[:c])
+        qr, _, info = scipy.linalg.lapack.dgeqrt(self._nb, a, overwrite_a=1)
+        R = np.triu(qr[:c])
+        if info != 0 or not np.isfinite(R).all():  # a NaN or Inf in any row reaches R
+            raise IdentificationError("the QR factorisation met non-finite values; check the data for NaN or Inf")
+        self._R = R
         self.rows += nrows
 
     def add(self, rows: NDArray[np.float64]) -> None:

@@ -393,6 +393,8 @@ def _bd_simulation(
     ``C V`` (O(N nx nu) work); a defective or nearly defective ``A`` (``cond(V) > 1e8``) uses the
     state recursion in the Schur basis instead.
     """
+    from sysid._kernels import modal_regressors  # numba: imported on first use
+
     n, ny, nu = A.shape[0], C.shape[0], us[0].shape[1]
     lam, V = np.linalg.eig(A)
     lam, V = lam.astype(complex), V.astype(complex)  # eig returns real arrays when all poles are real
@@ -419,10 +421,10 @@ def _bd_simulation(
             cb += [cf] * nu
             kx.append(i)
             cx.append(cf)
-    Wb = W[:, [modes[i] for i in kb]] * np.array(cb)  # (ny, n nu)
-    bcols = np.array(kb) * nu + np.array(jb)  # column of (mode, input) in the filtered inputs
-    Wx = W[:, [modes[i] for i in kx]] * np.array(cx)  # (ny, n)
-    lm = lam[modes]
+    Wb = np.ascontiguousarray(W[:, [modes[i] for i in kb]] * np.array(cb))  # (ny, n nu)
+    Wx = np.ascontiguousarray(W[:, [modes[i] for i in kx]] * np.array(cx))  # (ny, n)
+    kbv, jbv, kxv = (np.array(v, dtype=np.int64) for v in (kb, jb, kx))
+    lm = np.ascontiguousarray(lam[modes])
     N_max = max(u.shape[0] for u in us)
     acc = _lti.QRAccumulator(p + 1, rows_per_block=min(_lti.block_rows(p + 1), N_max * ny))
     blk = max(1, acc.b // max(ny, 1))
@@ -430,37 +432,35 @@ def _bd_simulation(
     kept: list[NDArray[np.float64] | None] = []
     for e, (u, y) in enumerate(zip(us, ys, strict=True)):
         N = u.shape[0]
-        # w_k(t) = l_k w_k(t-1) + u(t-1): the filter 1/(q - l_k) on every input, (N, modes nu),
-        # then the column of every B parameter (mode kb, input jb), contiguous in time
-        ws = np.concatenate([scipy.signal.lfilter([0.0, 1.0], [1.0, -lk], u, axis=0) for lk in lm], axis=1)
-        ws = ws[:, bcols]
         # free responses l_k^t until they are below 1e-18 of their start
         r = np.abs(lm)
         with np.errstate(divide="ignore"):
             L = np.where(r >= 1.0, N, np.ceil(np.log(1e-18) / np.log(np.where(r > 0, r, 0.5))) + 1)
         L = int(min(N, np.max(np.where(r == 0, 1, L))))
-        t = np.arange(L)
-        with np.errstate(under="ignore"):
-            pw = np.exp(t[None, :] * np.log(np.where(lm == 0, 1.0, lm))[:, None])  # (modes, L)
-        pw[lm == 0, 1:] = 0.0
+        uc = np.ascontiguousarray(u, dtype=np.float64)
+        w = np.zeros((lm.size, nu), dtype=complex)  # filter states w_k(t) = l_k w_k(t-1) + u(t-1)
+        q = np.ones(lm.size, dtype=complex)  # the powers l_k^t
+        regs = None
         for a in range(0, N, blk):
             b = min(N, a + blk)
             m = b - a
-            rows = np.zeros((m, ny, p + 1))
-            rows[:, :, : n * nu] = (Wb[None] * ws[a:b, None, :]).real
-            if a < L:
-                o = n * nu + nd + e * n
-                bl = min(b, L)
-                rows[: bl - a, :, o : o + n] = (Wx[None] * pw[kx, a:bl].T[:, None, :]).real
-            if feedthrough:
-                for k in range(ny):
-                    rows[:, k, n * nu + k * nu : n * nu + (k + 1) * nu] = u[a:b]
-            rows[:, :, p] = y[a:b]
-            acc.add(rows.reshape(m * ny, p + 1))
-        kept.append(rows if blk >= N else None)
+            # the block's rows output by output (row k m + i: output k at sample a + i; the R
+            # factor does not depend on the order of the rows), every column contiguous
+            X = acc.block(m * ny)
+            X[:, n * nu : p] = 0.0
+            modal_regressors(lm, uc, Wb, kbv, jbv, Wx, kxv, n * nu + nd + e * n, L, a, b, w, q, X)
+            for k in range(ny):
+                rk = slice(k * m, (k + 1) * m)
+                if feedthrough:
+                    X[rk, n * nu + k * nu : n * nu + (k + 1) * nu] = u[a:b]
+                X[rk, p] = y[a:b, k]
+            if blk >= N:
+                regs = X[:, :p].copy()
+            acc.commit(m * ny)
+        kept.append(regs)
     R = acc.R
     theta = _lti._tri_lstsq(R[:p, :p], R[:p, p])
-    yfits = [None if r is None else r[:, :, :p] @ theta for r in kept]
+    yfits = [None if r is None else (r @ theta).reshape(ny, -1).T for r in kept]
     # back to B = V Bt, with Bt[k] = a + ib and Bt[conj k] = a - ib
     Bt = np.zeros((n, nu), dtype=complex)
     c = 0

@@ -67,6 +67,28 @@ def test_simulate_badly_scaled_matrices(gen):
     np.testing.assert_allclose(rec.Z @ rec.T @ rec.Zinv, As, atol=1e-12 * np.abs(As).max())
 
 
+def test_trajectory_states_and_outputs_match_the_recursion(gen):
+    rng = np.random.default_rng(21)
+    A, B, C, D, _ = gen.random_system(5, 2, 3, rng)
+    u = rng.standard_normal((500, 2))
+    x0 = rng.standard_normal(5)
+    x = np.empty((500, 5))
+    xt = x0.copy()
+    for t in range(500):  # the recursion, written out
+        x[t] = xt
+        xt = A @ xt + B @ u[t]
+    rec = _lti.Recursion(A)
+    np.testing.assert_allclose(rec.trajectory(B, u, x0), x, rtol=1e-12, atol=1e-12 * np.abs(x).max())
+    np.testing.assert_allclose(rec.trajectory(B, u, x0, C, D), x @ C.T + u @ D.T, rtol=1e-12,
+                               atol=1e-12 * np.abs(x).max())  # fmt: skip
+    # a strided view of the input gives what its contiguous copy gives
+    np.testing.assert_array_equal(rec.trajectory(B, u[::2], x0), rec.trajectory(B, u[::2].copy(), x0))
+    # a static map (no states)
+    empty = _lti.Recursion(np.zeros((0, 0)))
+    np.testing.assert_array_equal(empty.trajectory(np.zeros((0, 2)), u, np.zeros(0), np.zeros((3, 0)), D), u @ D.T)
+    assert empty.trajectory(np.zeros((0, 2)), u, np.zeros(0)).shape == (500, 0)
+
+
 def test_estimate_x0_weights_outputs_by_their_spread(gen):
     rng = np.random.default_rng(13)
     A, B, C, D, _ = gen.random_system(4, 1, 2, rng)
@@ -110,6 +132,25 @@ def test_qr_accumulator_matches_one_qr():
     np.testing.assert_allclose(np.abs(R), np.abs(R1), atol=1e-10)
     np.testing.assert_allclose(R.T @ R, M.T @ M, rtol=1e-11, atol=1e-9)
     assert acc.rows == 10000
+
+
+@pytest.mark.parametrize("ncols", [1, 5, 40, 80])
+def test_qr_accumulator_single_block_matches_dgeqrf(ncols):
+    rng = np.random.default_rng(ncols)
+    M = rng.standard_normal((700, ncols)) * np.logspace(0, 6, ncols)  # badly scaled columns
+    acc = _lti.QRAccumulator(ncols, rows_per_block=700)
+    acc.add(M)
+    R1 = scipy.linalg.qr(M, mode="r")[0][:ncols]
+    # up to the signs of the rows (the accumulator factors [0; M]: dlarfg's sign of a zero pivot)
+    np.testing.assert_allclose(np.abs(acc.R), np.abs(R1), rtol=1e-10, atol=1e-9 * np.abs(R1).max())
+
+
+def test_qr_accumulator_rejects_non_finite_rows():
+    acc = _lti.QRAccumulator(3, rows_per_block=10)
+    M = np.ones((10, 3))
+    M[4, 1] = np.nan
+    with pytest.raises(IdentificationError, match="non-finite"):
+        acc.add(M)
 
 
 def test_kalman_gain_matches_the_riccati_solution(gen):
