@@ -1,18 +1,20 @@
 """Compiled inner loops of the LTI engine (numba), imported on first use by :mod:`sysid._lti`.
 
-:func:`state_run` is the state recursion of a simulation or a one-step predictor,
-``x[t+1] = F x[t] + G v[t]``, with the outputs ``H x[t] + J v[t]`` (or the states) written as
-it goes: O(N n (n + nv)) floating-point operations in one pass over the record, in IEEE
-arithmetic (no ``fastmath``), so the result is deterministic and equal on every machine with the
-same libm. The Python-level alternatives cost a call per sample or per mode and dominate the
-time on the short records of order selection and prediction-error refinement.
+:func:`state_recursion` is the state recursion of a simulation or a one-step predictor,
+``x[t+1] = F x[t] + w[t]`` (the forcing ``w = G v`` and the outputs are matrix products done by
+the caller), :func:`modal_regressors` fills the regressors of subspace identification's B, x0
+regression, :func:`dare_doubling` iterates the Riccati doubling algorithm. All run in IEEE
+arithmetic (no ``fastmath``), so results are deterministic. The Python-level alternatives cost a
+call per sample, per mode or per tiny matrix product, and dominate the time on the short records
+of order selection and prediction-error refinement.
 """
 
 from __future__ import annotations
 
-from numba import boolean, complex128, float64, int64, njit, void
+import numpy as np
+from numba import complex128, float64, int64, njit, void
 
-__all__ = ["state_run", "modal_regressors"]
+__all__ = ["state_recursion", "modal_regressors", "dare_doubling"]
 
 _M = float64[:, ::1]
 _V = float64[::1]
@@ -21,36 +23,20 @@ _CV = complex128[::1]
 _IV = int64[::1]
 
 
-@njit(void(_M, _M, _M, _V, _M, _M, boolean, _M), cache=True)
-def state_run(F, G, v, x0, H, J, states, out):  # pragma: no cover - compiled
-    """Run ``x[t+1] = F x[t] + G v[t]`` from ``x[0] = x0`` over ``v`` (N, nv).
-
-    Writes ``x[t]`` (``states=True``; ``out`` is (N, n)) or ``H x[t] + J v[t]`` (``out`` is
-    (N, ny)) into ``out``.
-    """
+@njit(void(_M, _M, _V, _M), cache=True)
+def state_recursion(F, w, x, out):  # pragma: no cover - compiled
+    """``out[t] = x[t]`` for ``x[t+1] = F x[t] + w[t]`` from the given ``x`` (``w`` and ``out``
+    (N, n)); on return ``x`` holds ``x[N]``, the state after the block."""
     n = F.shape[0]
-    N, nv = v.shape
-    ny = H.shape[0]
-    x = x0.copy()
-    xn = x0.copy()
+    N = w.shape[0]
+    xn = np.empty(n)
     for t in range(N):
-        if states:
-            for i in range(n):
-                out[t, i] = x[i]
-        else:
-            for k in range(ny):
-                acc = 0.0
-                for i in range(n):
-                    acc += H[k, i] * x[i]
-                for j in range(nv):
-                    acc += J[k, j] * v[t, j]
-                out[t, k] = acc
         for i in range(n):
-            acc = 0.0
+            out[t, i] = x[i]
+        for i in range(n):
+            acc = w[t, i]
             for j in range(n):
                 acc += F[i, j] * x[j]
-            for j in range(nv):
-                acc += G[i, j] * v[t, j]
             xn[i] = acc
         for i in range(n):
             x[i] = xn[i]
@@ -59,7 +45,8 @@ def state_run(F, G, v, x0, H, J, states, out):  # pragma: no cover - compiled
 @njit(void(_CV, _M, _CM, _IV, _IV, _CM, _IV, int64, int64, int64, int64, _CM, _CV, float64[:, :]), cache=True)
 def modal_regressors(lm, u, Wb, kb, jb, Wx, kx, xo, L, a, b, w, q, X):  # pragma: no cover - compiled
     """The regressors of the modal B, x0 regression (:func:`sysid.subspace._bd_simulation`) for
-    samples ``a .. b-1`` of one record, written into ``X`` ((b - a) ny rows, output by output).
+    samples ``a .. b-1`` of one record, written into ``X`` ((b - a) ny rows, output by output;
+    each column written in one sweep down its rows: the block is a column-major buffer).
 
     B column ``c``: ``Re(Wb[k, c] w[kb[c], jb[c]](t))`` with ``w_ij(t) = l_i w_ij(t-1) + u_j(t-1)``
     (the filter ``1 / (q - l_i)``); x0 column ``xo + c``, for ``t < L``:
@@ -76,14 +63,48 @@ def modal_regressors(lm, u, Wb, kb, jb, Wx, kx, xo, L, a, b, w, q, X):  # pragma
         for c in range(nbc):
             z = w[kb[c], jb[c]]
             for k in range(ny):
-                X[k * m + r, c] = (Wb[k, c] * z).real
+                X[k * m + r, c] = Wb[k, c].real * z.real - Wb[k, c].imag * z.imag
         if t < L:
             for c in range(nxc):
                 z = q[kx[c]]
                 for k in range(ny):
-                    X[k * m + r, xo + c] = (Wx[k, c] * z).real
+                    X[k * m + r, xo + c] = Wx[k, c].real * z.real - Wx[k, c].imag * z.imag
+        # the independent recursions side by side (their latencies overlap)
         for i in range(nm):
             li = lm[i]
             for j in range(nu):
                 w[i, j] = li * w[i, j] + u[t, j]
-            q[i] = li * q[i]
+            q[i] = li * q[i] if t < L else 0.0
+
+
+@njit(cache=True)
+def dare_doubling(A, G, Q, max_iter, rtol):  # pragma: no cover - compiled
+    """The structure-preserving doubling iteration of :func:`sysid._lti._dare_doubling` (same
+    equations): ``W = I + G_k H_k``, ``A_{k+1} = A_k W^-1 A_k``, ``G_{k+1} = G_k + A_k W^-1 G_k
+    A_k^T``, ``H_{k+1} = H_k + A_k^T H_k W^-1 A_k`` from ``G_0 = G``, ``H_0 = Q``.
+
+    Returns ``(H, status)``: status 0 converged (``||H_{k+1} - H_k||_F <= rtol ||H_{k+1}||_F``),
+    1 not converged in ``max_iter`` doublings, 2 non-finite iterate.
+    """
+    n = A.shape[0]
+    eye = np.eye(n)
+    Ak = A.copy()
+    Gk = G.copy()
+    H = Q.copy()
+    rhs = np.empty((n, 2 * n))
+    for _ in range(max_iter):
+        W = eye + Gk @ H
+        rhs[:, :n] = Ak
+        rhs[:, n:] = Gk
+        sol = np.linalg.solve(W, rhs)  # [W^-1 A_k, W^-1 G_k] with one LU
+        WiA = np.ascontiguousarray(sol[:, :n])
+        WiG = np.ascontiguousarray(sol[:, n:])
+        Hn = H + Ak.T @ H @ WiA
+        Gk = Gk + Ak @ WiG @ Ak.T
+        Ak = Ak @ WiA
+        if not np.all(np.isfinite(Hn)):
+            return Hn, 2
+        if np.linalg.norm(Hn - H) <= rtol * max(np.linalg.norm(Hn), 1e-300):
+            return 0.5 * (Hn + Hn.T), 0
+        H = Hn
+    return H, 1

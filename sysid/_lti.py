@@ -206,28 +206,35 @@ class Recursion:
         """Run ``x[t+1] = F x[t] + G v[t]`` from ``x[0] = x0`` (``v`` is (N, nv)).
 
         Returns the states (N, n), or with ``H``, ``J`` the outputs ``H x[t] + J v[t]`` (N, ny).
-        The recursion runs compiled (:func:`sysid._kernels.state_run`) in the balanced
-        coordinates ``S^-1 x`` (``F = S Fb S^-1``).
+        Block by block of :data:`TIME_BLOCK` samples (memory O(block n) beyond the result): the
+        forcing ``G v`` and the outputs are matrix products (BLAS), the recursion between them
+        runs compiled (:func:`sysid._kernels.state_recursion`), in the balanced coordinates
+        ``S^-1 x`` (``F = S Fb S^-1``).
         """
-        from sysid._kernels import state_run
+        from sysid._kernels import state_recursion
 
         n, N = self.n, v.shape[0]
         s = self._scale
-        v = np.ascontiguousarray(v, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
         if n == 0:
             return np.zeros((N, 0)) if H is None else v @ np.asarray(J, dtype=np.float64).T
-        Gb = np.ascontiguousarray(np.asarray(G, dtype=np.float64).reshape(n, -1) / s[:, None])
+        GbT = (np.asarray(G, dtype=np.float64).reshape(n, -1) / s[:, None]).T  # (nv, n)
         xb = np.ascontiguousarray(np.asarray(x0, dtype=np.float64).reshape(n) / s)
         if H is None:
             out = np.empty((N, n))
-            if N:
-                state_run(self._Fb, Gb, v, xb, np.zeros((0, n)), np.zeros((0, v.shape[1])), True, out)
-            return out * s[None, :]
-        Hb = np.ascontiguousarray(np.asarray(H, dtype=np.float64) * s[None, :])
-        Jc = np.ascontiguousarray(J, dtype=np.float64)
-        out = np.empty((N, Hb.shape[0]))
-        if N:
-            state_run(self._Fb, Gb, v, xb, Hb, Jc, False, out)
+        else:
+            HbT = (np.asarray(H, dtype=np.float64) * s[None, :]).T  # (n, ny)
+            JT = np.asarray(J, dtype=np.float64).T
+            out = np.empty((N, HbT.shape[1]))
+        for a in range(0, N, TIME_BLOCK):
+            b = min(N, a + TIME_BLOCK)
+            w = np.ascontiguousarray(v[a:b] @ GbT)  # (b - a, n): the forcing
+            X = np.empty((b - a, n))
+            state_recursion(self._Fb, w, xb, X)  # xb is advanced to x[b]
+            if H is None:
+                out[a:b] = X * s[None, :]
+            else:
+                out[a:b] = X @ HbT + v[a:b] @ JT
         return out
 
     def _run_schur(self, ws: NDArray[np.float64], zprev: NDArray[np.float64] | None) -> NDArray[np.float64]:
@@ -577,8 +584,12 @@ def block_rows(ncols: int) -> int:
     return int(min(16384, max(2048, 2**20 // max(ncols, 1))))
 
 
-#: WY block size for ``dgeqrt`` in :class:`QRAccumulator` (32 measured fastest of 8..80 on 80 columns)
-QR_BLOCK = 32
+def qr_block(ncols: int) -> int:
+    """WY block size for ``dgeqrt`` in :class:`QRAccumulator`: measured single-threaded on blocks
+    of 2000-4000 rows, 8 is fastest (or within 3 %) up to 40 columns, 32 from 80 to 200 (at 19
+    columns nb = 8 takes 173 us against 210 us for nb = 19; at 200 columns nb = 32 takes 4.0 ms
+    against 5.6 ms for nb = 8)."""
+    return max(1, min(ncols, 8 if ncols <= 64 else 32))
 
 
 class QRAccumulator:
@@ -601,7 +612,7 @@ class QRAccumulator:
         self.b = int(rows_per_block or block_rows(self.c))
         self._buf = np.zeros((self.c + self.b, self.c), order="F")
         self._R = np.zeros((self.c, self.c))
-        self._nb = max(1, min(QR_BLOCK, self.c))  # the WY block size of dgeqrt
+        self._nb = qr_block(self.c)  # the WY block size of dgeqrt
         self.rows = 0
 
     def block(self, nrows: int) -> NDArray[np.float64]:
@@ -659,23 +670,11 @@ def _dare_doubling(
     ``A_{k+1} = A_k W^-1 A_k``, ``G_{k+1} = G_k + A_k W^-1 G_k A_k^T``,
     ``H_{k+1} = H_k + A_k^T H_k W^-1 A_k`` with ``W = I + G_k H_k``, ``G_0 = B R^-1 B^T``,
     ``H_0 = Q``; ``H_k -> X``. ``None`` if it has not converged in 60 doublings."""
-    n = A.shape[0]
-    eye = np.eye(n)
-    Ak = A.copy()
-    G = B @ np.linalg.solve(R, B.T)
-    H = Q.copy()
-    for _ in range(60):
-        W = eye + G @ H
-        WiA = np.linalg.solve(W, Ak)
-        Hn = H + Ak.T @ H @ WiA
-        G = G + Ak @ np.linalg.solve(W, G) @ Ak.T
-        Ak = Ak @ WiA
-        if not np.all(np.isfinite(Hn)):
-            return None
-        if np.linalg.norm(Hn - H) <= 1e-14 * max(float(np.linalg.norm(Hn)), np.finfo(float).tiny):
-            return 0.5 * (Hn + Hn.T)
-        H = Hn
-    return None
+    from sysid._kernels import dare_doubling  # compiled: the iteration is many tiny products
+
+    G = np.ascontiguousarray(B @ np.linalg.solve(R, B.T))
+    H, status = dare_doubling(np.ascontiguousarray(A, dtype=float), G, np.ascontiguousarray(Q, dtype=float), 60, 1e-14)
+    return H if status == 0 else None
 
 
 def kalman_gain(
