@@ -62,8 +62,13 @@ def _points(dt: float, omega: Array) -> CArray:
 def _freqresp_mats(A: Array, B: Array, C: Array, D: Array, pts: CArray) -> CArray:
     """``C (p I - A)^-1 B + D`` at each point ``p``, shape ``(len(pts), ny, nu)``.
 
-    With the complex Schur form ``A = Z T Z^H`` (``T`` upper triangular), ``(p I - T) W = Z^H B``
-    is solved by back substitution for all points at once, row by row:
+    ``A`` is first balanced by a diagonal similarity (LAPACK ``dgebal``, powers of 2, exact):
+    ``A = S Ab S^-1``, so ``G = (C S) (p I - Ab)^-1 (S^-1 B) + D``. Without it, the Schur form of a
+    physical model whose states span many units (Pa beside rad) carries off-diagonal entries
+    orders of magnitude above its diagonal, and the back substitution loses every digit at low
+    frequency (the load emulator's 8-state linearisation: 150 % error at DC, against 1e-13
+    balanced). With the complex Schur form ``Ab = Z T Z^H`` (``T`` upper triangular),
+    ``(p I - T) W = Z^H B`` is solved by back substitution for all points at once, row by row:
     ``W_k = (Bt_k + sum_{j>k} T_kj W_j) / (p - T_kk)``: ``O(n^2 nu)`` per point in ``n`` vectorised
     steps. A point on a pole gives ``inf``/``nan`` entries.
     """
@@ -72,6 +77,9 @@ def _freqresp_mats(A: Array, B: Array, C: Array, D: Array, pts: CArray) -> CArra
     pts = np.asarray(pts, dtype=complex)
     if n == 0:
         return np.broadcast_to(D.astype(complex), (len(pts), ny, nu)).copy()
+    A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    B = B / scale[:, None]
+    C = C * scale[None, :]
     T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
     Bt = Z.conj().T @ B
     Ct = C @ Z
@@ -140,26 +148,48 @@ def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float)
 
     They are the imaginary eigenvalues ``jw`` of the Hamiltonian matrix of ``G`` at ``gamma``
     ([2]_ thm 1; [1]_ eq. 3). The Hamiltonian needs ``(D^T D - gamma^2 I)^-1``, which is
-    ill-conditioned when ``gamma`` is close to ``sigma_max(D)``; the equivalent extended pencil
-    ``M - lambda N`` with ``N = diag(I, I, 0, 0)`` and
+    ill-conditioned when ``gamma`` is close to ``sigma_max(D)``; there (``gamma < 2 sigma_max(D)``)
+    the equivalent extended pencil ``M - lambda N`` with ``N = diag(I, I, 0, 0)`` and
     ``M = [[A, 0, B, 0], [0, -A^T, 0, -C^T], [0, B^T, -gamma I, D^T], [C, 0, D, -gamma I]]``
     needs no inverse: ``(M - jw N) [x; y; u; v] = 0`` says ``G(jw) u = gamma v`` and
     ``G(jw)^H v = gamma u``.
     """
     n = A.shape[0]
     ny, nu = D.shape
-    Z = np.zeros
-    M = np.block(
-        [
-            [A, Z((n, n)), B, Z((n, ny))],
-            [Z((n, n)), -A.T, Z((n, nu)), -C.T],
-            [Z((nu, n)), B.T, -gamma * np.eye(nu), D.T],
-            [C, Z((ny, n)), D, -gamma * np.eye(ny)],
-        ]
-    )
-    N = scipy.linalg.block_diag(np.eye(2 * n), Z((nu + ny, nu + ny)))
-    with np.errstate(all="ignore"):
-        lam = scipy.linalg.eigvals(M, N)
+    sd = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
+    if sd <= 0.5 * gamma:
+        # gamma well away from sigma_max(D): the Hamiltonian itself ([1] eq. 3), with
+        # R = D^T D - gamma^2 I and S = D D^T - gamma^2 I,
+        # H = [[A - B R^-1 D^T C, -gamma B R^-1 B^T], [gamma C^T S^-1 C, -A^T + C^T D R^-1 B^T]],
+        # a standard eigenproblem, which LAPACK's dgeev balances (the pencil below is not
+        # balanced, and for a physical model with B and C in mixed units its eigenvalues near the
+        # axis come out too inaccurate for the test below: the swashplate pump's peak was missed
+        # by 0.3 %)
+        R = D.T @ D - gamma**2 * np.eye(nu)
+        S = D @ D.T - gamma**2 * np.eye(ny)
+        RiDtC = np.linalg.solve(R, D.T @ C)
+        RiBt = np.linalg.solve(R, B.T)
+        H = np.block(
+            [
+                [A - B @ RiDtC, -gamma * B @ RiBt],
+                [gamma * C.T @ np.linalg.solve(S, C), -A.T + C.T @ D @ RiBt],
+            ]
+        )
+        with np.errstate(all="ignore"):
+            lam = np.linalg.eigvals(H)
+    else:
+        Z = np.zeros
+        M = np.block(
+            [
+                [A, Z((n, n)), B, Z((n, ny))],
+                [Z((n, n)), -A.T, Z((n, nu)), -C.T],
+                [Z((nu, n)), B.T, -gamma * np.eye(nu), D.T],
+                [C, Z((ny, n)), D, -gamma * np.eye(ny)],
+            ]
+        )
+        N = scipy.linalg.block_diag(np.eye(2 * n), Z((nu + ny, nu + ny)))
+        with np.errstate(all="ignore"):
+            lam = scipy.linalg.eigvals(M, N)
     lam = lam[np.isfinite(lam)]
     # an eigenvalue counts as imaginary when |Re| <= 1e-6 of its modulus (floored at 1e-6 of the
     # largest pole rate): generous, because a missed crossing would stop the iteration early,
@@ -216,6 +246,14 @@ def hinf_norm(sys: control.StateSpace, *, rtol: float = 1e-10) -> tuple[float, f
 
 
 def _hinf_continuous(A: Array, B: Array, C: Array, D: Array, rtol: float) -> tuple[float, float]:
+    if A.shape[0]:
+        # a diagonal similarity (dgebal, exact) changes no frequency response but brings the
+        # states of a physical model (Pa beside m) to comparable sizes; unbalanced, the pencil's
+        # eigenvalues near the axis are too inaccurate for the crossing test, and the iteration
+        # stops early (0.3 % below the peak on the swashplate pump's linearisation)
+        A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+        B = B / scale[:, None]
+        C = C * scale[None, :]
     p = np.linalg.eigvals(A)
     # starting lower bound: sigma_max at 0, at the natural frequency of every pole
     # (Bruinsma-Steinbuch's initialisation, [1] sec. 3) and on a coarse logarithmic grid across

@@ -131,6 +131,35 @@ def test_freqresp_matches_python_control(mk, discrete):
     np.testing.assert_allclose(G, np.moveaxis(ref.complex.reshape(3, 2, -1), -1, 0), rtol=1e-10, atol=1e-13)
 
 
+@pytest.mark.parametrize("discrete", [False, True])
+def test_freqresp_of_badly_scaled_states(mk, discrete):
+    """States in units 1e-6 .. 1e8 apart (metres beside pascals): the same response as the
+    well-scaled realisation."""
+    sys = mk.random_stable(206, 8, 2, 3, discrete=discrete, dt=0.1)
+    t = 10.0 ** np.array([-6.0, -3.0, 0.0, 2.0, 4.0, 6.0, 7.0, 8.0])
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    scaled = statespace(A * (t[None, :] / t[:, None]), B / t[:, None], C * t[None, :], D, sys.dt)
+    w = np.concatenate([[0.0], np.logspace(-4, math.log10(0.99 * math.pi / 0.1), 40)])
+    G, Gs = freqresp(sys, w), freqresp(scaled, w)
+    np.testing.assert_allclose(Gs, G, rtol=1e-8, atol=1e-10 * np.abs(G).max())
+
+
+def test_freqresp_of_a_stiff_physical_linearisation():
+    """The load emulator's 8 states (rad/s, Pa, m; poles from -3 to -5520 1/s): against LU solves
+    of ``(jw I - A) X = B`` point by point. Without the balancing, the Schur back substitution lost
+    every digit at low frequency here (150 % error at DC)."""
+    from plants import get_plant
+
+    p = get_plant("load_emulator")
+    sys = p.linearize(p.operating_point())
+    A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
+    w = np.array([0.0, 1e-3, 0.1, 10.0, 35.0, 1400.0, 1e5])
+    ref = np.stack([C @ np.linalg.solve(1j * wk * np.eye(8) - A, B) + D for wk in w])
+    G = freqresp(sys, w)
+    for k in range(w.size):  # relative to each frequency's largest entry
+        np.testing.assert_allclose(G[k], ref[k], rtol=0, atol=1e-9 * np.abs(ref[k]).max())
+
+
 def test_compare_in_discrete_time_keeps_the_sample_time(mk):
     sys = mk.random_stable(205, 6, 1, 2, discrete=True, dt=0.01)
     red = residualize(sys, ["x2", "x4"])
@@ -188,6 +217,20 @@ def test_hinf_norm_against_slicot_and_a_dense_grid(mk, seed, discrete):
     if slycot is not None:
         ref = control.linfnorm(sys)[0]
         assert norm == pytest.approx(ref, rel=1e-7)
+
+
+@pytest.mark.parametrize("name", ["load_emulator", "swashplate_pump"])
+def test_hinf_norm_of_stiff_physical_linearisations(name):
+    """B and C in mixed units (Pa, rad/s, V): the Hamiltonian is balanced by LAPACK; the pencil
+    was not, and its crossings near the peak were missed (0.06 % and 0.3 % below it)."""
+    from plants import get_plant
+
+    p = get_plant(name)
+    sys = p.linearize(p.operating_point())
+    h, wh = hinf_norm(sys)
+    w = np.logspace(math.log10(wh) - 0.05, math.log10(wh) + 0.05, 4001)  # around the peak
+    grid = max(np.linalg.svd(G, compute_uv=False)[0] for G in freqresp(sys, w))
+    assert grid <= h * (1 + 1e-9) and h <= grid * (1 + 1e-6)
 
 
 def test_hinf_norm_of_a_lightly_damped_resonance():
