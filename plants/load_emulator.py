@@ -75,7 +75,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from plants._friction import dssqrt, logistic, softplus, ssqrt  # the overflow-safe softplus and its derivative
 from plants._integrate import RHS_SIG
-from plants.base import Channel, CompiledPlant, Integrator, OperatingPoint, Parameters, param
+from plants.base import Channel, CompiledPlant, Integrator, OperatingPoint, Parameters, Split, param
 from plants.rig import RigDefaults, Sensor
 from sysid.errors import OptionError
 from sysid.models import statespace
@@ -277,8 +277,38 @@ class LoadEmulator(CompiledPlant):
         Channel("P_1", "Pa", "pump pressure (transducer)", 1e5),
         Channel("omega_e", "rad/s", "drive speed (encoder)", 2.0),
     )
-    #: the hydraulic capacitances and the relief-valve stages are fast against the mechanics
-    fast_states = ("P_1", "P_2", "P_L", "x_m")
+    #: the states of the default split that are residualised as themselves (the relief valve's main
+    #: stage and the load-loop volume); the split's third fast coordinate is the combination ``dP``
+    fast_states = ("P_L", "x_m")
+    #: Fast/slow splits. The linearisation's modes at the operating point (participation factors in
+    #: brackets): -14.7 (drive), -3.2 +/- 34.8j (the line compliance against the shaft inertia: P_1
+    #: 0.36, P_2 0.14, omega 0.49), -50 twice (displacement control, pilot stage), -300 +/- 1387j
+    #: (the main stage against the load-loop volume: P_L 0.50, x_m 0.50), -5520 (the two line
+    #: volumes equalising through the flow valve: P_2 0.73, P_1 0.27). The pressures are not all
+    #: fast: their mean carries the 5.5 Hz resonance with the shaft.
+    splits = {
+        "valve": Split(
+            slow=("omega_e", "theta", "P_2", "omega", "p_c"),
+            fast=("dP", "P_L", "x_m"),
+            note="the flow valve's pressure drop dP = P_1 - P_2 and the relief valve's main stage with the "
+            "load-loop volume quasi-steady; poles -14.7, -2.9 +/- 34.8j, -50, -50 (full: -14.7, "
+            "-3.2 +/- 34.8j, -50, -50); epsilon 0.035; FRF error 9.7 % to 22 Hz",
+        ),
+        "relief": Split(
+            slow=("omega_e", "theta", "P_1", "P_2", "omega", "p_c"),
+            fast=("P_L", "x_m"),
+            note="the relief valve alone: FRF error 4.3 % to 22 Hz, but the 5.5e3 1/s line mode stays "
+            "(epsilon 3.9: not a separation of time scales)",
+        ),
+        "pressures": Split(
+            slow=("omega_e", "theta", "omega", "p_c"),
+            fast=("P_1", "P_2", "P_L", "x_m"),
+            recommended=False,
+            note="every pressure fast removes the 5.5 Hz line-shaft resonance, which is slow: epsilon 64, "
+            "H-infinity error 100 %",
+        ),
+    }
+    default_split = "valve"
     kernels = (_rhs, _out)
     integrator = Integrator(method="rk4", max_step=1e-4)
     rig_defaults = RigDefaults(
@@ -289,6 +319,15 @@ class LoadEmulator(CompiledPlant):
         sensors={"omega": SPEED, "P_L": PRESSURE, "P_2": PRESSURE, "P_1": PRESSURE, "omega_e": SPEED},
         validation_duration=10.0,
     )
+
+    def coordinate_combos(self, op: OperatingPoint) -> dict[str, dict[str, float]]:
+        """The ``valve`` split's fast coordinate ``dP = P_1 - P_2``, the flow valve's pressure drop.
+
+        It takes the place of ``P_1``: with ``dP`` quasi-steady the valve passes the pump's flow
+        (E3-E4: ``K_fv ssqrt(dP) = D_p theta omega_e - C_lp P_1``), and the kept ``P_2`` carries
+        both line volumes' compliance against the shaft.
+        """
+        return {"dP": {"P_1": 1.0, "P_2": -1.0}}
 
     def jacobians(self, x: ArrayLike, u: ArrayLike) -> tuple[Array, Array, Array, Array]:
         """Exact ``(A, B, C, D)`` of eqs. E1-E8 at ``(x, u)``, shapes (8, 8), (8, 2), (5, 8), (5, 2)."""

@@ -87,6 +87,36 @@ def test_poles(emulator, emulator_op):
         assert np.min(np.abs(poles - e)) < 1e-4 * abs(e), e
 
 
+def test_fast_slow_split(emulator, emulator_op):
+    """The default split residualises the flow valve's drop dP = P_1 - P_2 and the relief valve's
+    main stage with the load-loop volume; the mean line pressure stays slow, with the 5.5 Hz mode."""
+    import reduction
+
+    full = emulator.linearize(emulator_op)
+    split = emulator.split()
+    assert emulator.default_split == "valve" and split.fast == ("dP", "P_L", "x_m")
+    sp = reduction.residualize(full, split.fast, coordinates=emulator.fast_coordinates(op=emulator_op))
+    assert sp.kept == ("omega_e", "theta", "P_2", "omega", "p_c") and sp.sys.nstates == 5
+    # the slow poles survive: -14.7, -3.2 +/- 34.8j, -50, -50 (the pair's damping rises to -2.9:
+    # the removed line mode's share of it)
+    got = np.sort_complex(np.linalg.eigvals(np.asarray(sp.sys.A)))
+    for e in (-14.678, -3.2041 + 34.783j, -50.0):
+        assert np.min(np.abs(got - e)) < 0.02 * abs(e) + 0.35, (e, got)
+    assert sp.timescale.epsilon < 0.05  # measured 0.035
+    # outputs in their typical scales, a decade below the slowest removed mode (22 Hz): 9.7 %
+    su = np.array([c.scale for c in emulator.inputs])
+    sy = emulator.output_scale
+    from sysid.pipeline.reduce import _scaled
+
+    w_max = 0.1 * sp.timescale.fast_rate
+    c = reduction.compare(_scaled(full, su, sy), _scaled(sp.sys, su, sy), omega=np.logspace(-1, np.log10(w_max), 200))
+    assert c.max_rel_error(w_max) < 0.12
+    # every pressure fast: the line-shaft resonance goes with them (epsilon 64) -- the negative case
+    bad = emulator.split("pressures")
+    assert not bad.recommended
+    assert reduction.residualize(full, bad.fast).timescale.epsilon > 10
+
+
 def test_load_loop_sees_the_plant_only_through_the_shaft_speed(emulator, emulator_op):
     """E6-E8 are the two-input system P_L = G_p omega + G_a i, exactly (the basis of the emulation design)."""
     rng = np.random.default_rng(5)
