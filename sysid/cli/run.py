@@ -26,7 +26,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXAMPLE,
         formatter_class=Formatter,
     )
-    p.add_argument("--plants", metavar="A,B", help="plants to run (default: the five rig plants; 'all' for every one)")
+    p.add_argument(
+        "--plants",
+        metavar="A,B",
+        help="plants to run (default: the five rig plants and the two other seed systems; 'all' adds the vane arm)",
+    )
     p.add_argument("--quick", action="store_true", help="shorter records and smaller searches")
     p.add_argument("--seed", type=int, default=0, help="seed offset for every record (default 0)")
     p.add_argument("--out", default="runs", help="parent folder of the run (default runs)")

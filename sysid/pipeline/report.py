@@ -53,11 +53,24 @@ def _model_cell(m: dict[str, Any] | None) -> str:
     return f"nx={m['nx']}, {_num(m['fit']['min'])} %"
 
 
+def _valid_to(bandwidth: Any) -> str:
+    """The frequency up to which the reduced model's response is within 10 % [Hz], as text."""
+    if not isinstance(bandwidth, int | float) or math.isnan(bandwidth):
+        return "-"
+    if math.isinf(bandwidth):
+        return "whole grid"
+    return f"{bandwidth / (2 * math.pi):.3g} Hz"
+
+
 def _reduction_cell(r: dict[str, Any]) -> str:
+    """States, the largest frequency-response error in the band, and where the error first
+    exceeds 10 % (a lightly damped mode that the reduction shifts a little gives a large peak
+    error beside a wide valid band: the quarter car's tyre mode)."""
     sp = r.get("sp")
     if not sp:
         return "-"
-    return f"{sp['n_full']}->{sp['n_reduced']}, {_num(sp['freq_rel_error_pct'])} % FRF"
+    return (f"{sp['n_full']}->{sp['n_reduced']}, {_num(sp['freq_rel_error_pct'])} % FRF, "
+            f"10 % to {_valid_to(sp.get('bandwidth_10pct'))}")
 
 
 def _estimation_cell(e: dict[str, Any]) -> str:
@@ -130,6 +143,7 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
                 rows.append({"method": key, "states kept": ", ".join(r["kept"]),
                              "n": f"{r['n_full']}->{r['n_reduced']}",
                              "FRF error % (band)": _num(r["freq_rel_error_pct"], 2),
+                             "within 10 % up to": _valid_to(r.get("bandwidth_10pct")),
                              "H-inf error / H-inf": _num(r["hinf_error_rel"], 4)})
         lines += [_table(rows), ""]
     for section in ("curves", "estimation", "closed_loop"):
