@@ -360,7 +360,12 @@ def stable_unstable_split(sys: control.StateSpace) -> AdditiveSplit:
         def select(re: float, im: float) -> bool:
             return bool(re < thr)
 
-    T, Z, ns = scipy.linalg.schur(A, output="real", sort=select)
+    # balance first (a diagonal similarity, exact): LAPACK's ordered Schur form (dgees) does not,
+    # and on a physical model (Pa beside rad/s) the unbalanced form put the load emulator's
+    # eigenvalues 82 % off on its diagonal. A = S Ab S^-1, Ab = Z T Z^T, so x = S Z W [xs; xu]
+    s = _diag_balance(A)
+    Ab = A * (s[None, :] / s[:, None])
+    T, Z, ns = scipy.linalg.schur(Ab, output="real", sort=select)
     ns = int(ns)
     T11, T12, T22 = T[:ns, :ns], T[:ns, ns:], T[ns:, ns:]
     X = scipy.linalg.solve_sylvester(T11, -T22, -T12) if 0 < ns < n else np.zeros((ns, n - ns))
@@ -370,8 +375,8 @@ def stable_unstable_split(sys: control.StateSpace) -> AdditiveSplit:
     W[:ns, ns:] = X
     Winv = np.eye(n)
     Winv[:ns, ns:] = -X
-    Tr = Z @ W  # x = Z W [xs; xu]
-    Tl = Winv @ Z.T
+    Tr = s[:, None] * (Z @ W)  # x = S Z W [xs; xu]
+    Tl = (Winv @ Z.T) / s[None, :]
     Bz, Cz = Tl @ B, C @ Tr
     names_s = [f"s{i + 1}" for i in range(ns)]
     names_u = [f"u{i + 1}" for i in range(n - ns)]

@@ -345,6 +345,24 @@ def test_order_below_the_unstable_count_is_refused(mk):
         balanced_reduction(_unstable_model(mk), 1, unstable="keep")
 
 
+@pytest.mark.parametrize("name", ["load_emulator", "quarter_car"])
+def test_split_path_on_a_physical_linearisation(name):
+    """States in Pa beside rad/s: the ordered Schur form of the split (which LAPACK does not
+    balance) gave the load emulator's small HSVs 95 % off; with the split path balanced first,
+    ``unstable="keep"`` on a stable model is ``unstable="error"`` to rounding."""
+    from plants import get_plant
+    from reduction import freqresp
+
+    p = get_plant(name)
+    G = p.linearize(p.operating_point())
+    keep = balanced_reduction(G, 4, method="residualize", unstable="keep")
+    plain = balanced_reduction(G, 4, method="residualize", unstable="error")
+    np.testing.assert_allclose(keep.hsv, plain.hsv, rtol=1e-9, atol=1e-12 * np.max(plain.hsv))
+    w = np.logspace(-2, 3, 40)
+    Fk, Fp = freqresp(keep.sys, w), freqresp(plain.sys, w)
+    np.testing.assert_allclose(Fk, Fp, rtol=0, atol=1e-9 * np.abs(Fp).max())
+
+
 def test_stable_unstable_split_adds_up(mk):
     sys = _unstable_model(mk)
     sp = stable_unstable_split(sys)
