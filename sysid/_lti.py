@@ -718,8 +718,14 @@ def kalman_gain(
         return K, R
     Ri = np.linalg.inv(R)
     Qbar = Q - S @ Ri @ S.T
-    qw, qV = np.linalg.eigh(0.5 * (Qbar + Qbar.T))
-    Qbar = (qV * np.clip(qw, 0.0, None)) @ qV.T
+    # the projection onto the semidefinite cone in the metric of the states' own spreads
+    # (Qbar_ij / (q_i q_j), q = sqrt(diag Qbar)): in raw units the eigenvalues of a state in small
+    # units are rounding against those of a state in large ones, and clipping them removed the
+    # noise of the small-unit states (a servo linearisation: all of the position's)
+    qs = np.sqrt(np.maximum(np.diag(Qbar), 0.0))
+    qs = np.where(qs > 0.0, qs, 1.0)
+    qw, qV = np.linalg.eigh(0.5 * (Qbar + Qbar.T) / np.outer(qs, qs))
+    Qbar = ((qV * np.clip(qw, 0.0, None)) @ qV.T) * np.outer(qs, qs)
     # P = Abar P Abar^T - Abar P C^T (C P C^T + R)^-1 C P Abar^T + Qbar, Abar = A - S R^-1 C: the
     # doubling algorithm first (quadratic convergence, small dense products), scipy's Schur
     # method when it does not converge

@@ -153,6 +153,31 @@ def test_qr_accumulator_rejects_non_finite_rows():
         acc.add(M)
 
 
+def test_kalman_gain_on_a_physical_model_in_mixed_units():
+    """The servo cylinder sampled at 1 kHz (m beside Pa): the semidefinite projection of
+    ``Q - S R^-1 S^T`` works in the states' own spreads; in raw units it cleared the noise of the
+    position (K 16 % off). Reference: scipy's balanced DARE solver."""
+    import control
+
+    from plants import get_plant
+
+    p = get_plant("servo_cylinder")
+    G = control.c2d(p.linearize(p.operating_point()), 1e-3)
+    A, C = np.asarray(G.A), np.asarray(G.C)
+    n, ny = A.shape[0], C.shape[0]
+    # correlated process noise, as the sample covariances of the subspace residuals are
+    M = np.random.default_rng(3).standard_normal((n, n)) / np.sqrt(n)
+    D = np.diag(1e-2 * p.state_scale)
+    Q = D @ M @ M.T @ D
+    R = np.diag((1e-3 * p.output_scale) ** 2)
+    K, Lam = _lti.kalman_gain(A, C, Q, np.zeros((n, ny)), R, p.output_scale**2)
+    P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
+    Kref = A @ P @ C.T @ np.linalg.inv(C @ P @ C.T + R)
+    # each gain entry relative to its own units: output scale over state scale
+    unit = p.state_scale[:, None] / p.output_scale[None, :]
+    np.testing.assert_allclose(K / unit, Kref / unit, rtol=0, atol=1e-7 * np.abs(Kref / unit).max())
+
+
 def test_kalman_gain_matches_the_riccati_solution(gen):
     rng = np.random.default_rng(6)
     A, _, C, _, _ = gen.random_system(3, 1, 2, rng)
