@@ -29,7 +29,6 @@ import warnings
 from collections.abc import Mapping
 from typing import Any, Literal
 
-import control
 import numpy as np
 import scipy.linalg
 import scipy.signal
@@ -139,7 +138,11 @@ def _reference_gains(dm: DesignModel) -> tuple[Array, Array]:
     M = np.block([[dm.A - np.eye(n), dm.B], [dm.C[ic], dm.D[ic]]])
     rhs = np.vstack([np.zeros((n, nr)), np.eye(nr)])
     if nu == nr:
-        if np.linalg.cond(M) > 1e12:
+        # the test on M equilibrated by rows and columns (LAPACK dgeequ's scaling): raw, the
+        # units (Pa beside m) alone made cond(M) 4e18 for the servo's position loop, against 5.9
+        r = 1.0 / np.maximum(np.max(np.abs(M), axis=1), np.finfo(float).tiny)
+        c = 1.0 / np.maximum(np.max(np.abs(M * r[:, None]), axis=0), np.finfo(float).tiny)
+        if np.linalg.cond(M * r[:, None] * c[None, :]) > 1e12:
             raise OptionError(
                 "the model cannot hold the controlled outputs at a constant reference (a transmission zero at "
                 "z = 1, or a static gain of zero); use feedforward=False"
@@ -155,18 +158,27 @@ def _reference_gains(dm: DesignModel) -> tuple[Array, Array]:
 
 
 def _dlqr(A: Array, B: Array, Q: Array, R: Array) -> tuple[Array, NDArray[np.complex128]]:
-    """:func:`control.dlqr` in balanced coordinates, checked: ``(K, eig(A - B K))``.
+    """The discrete LQR gain in balanced coordinates, checked: ``(K, eig(A - B K))``.
 
     With ``x = T xb`` (:func:`_balance`) the problem is ``(T^-1 A T, T^-1 B, T Q T, R)`` and
-    ``K = Kb T^-1``. python-control raises slycot's accuracy warnings; they become a SolverError.
+    ``K = Kb T^-1``. The Riccati equation is solved by :func:`scipy.linalg.solve_discrete_are`,
+    which also balances its symplectic pencil (``balanced=True``), and
+    ``Kb = (R + Bb' P Bb)^-1 Bb' P Ab`` ([FPW] sec. 9.2). ``control.dlqr`` (SLICOT SB02OD, or
+    python-control's absolute symmetry test on ``Q``) succeeded or failed with the units of the
+    inputs and of the states it was given: the servo's current-to-velocity loop in SI units, the
+    vapour-compression loop after balancing. Failures and accuracy warnings become a SolverError.
     """
     Tb = _balance(A)
     Ab, Bb, Qb = A * (Tb[None, :] / Tb[:, None]), B / Tb[:, None], Q * np.outer(Tb, Tb)
+    Qb, Rs = 0.5 * (Qb + Qb.T), 0.5 * (R + R.T)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            Kb, _, _ = control.dlqr(Ab, Bb, Qb, R)
-    except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError, control.ControlArgument, Warning) as exc:
+            P = scipy.linalg.solve_discrete_are(Ab, Bb, Qb, Rs)
+            Kb = np.linalg.solve(Rs + Bb.T @ P @ Bb, Bb.T @ P @ Ab)
+        if not np.all(np.isfinite(Kb)):
+            raise np.linalg.LinAlgError("non-finite gain")
+    except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError, Warning) as exc:
         msg = " ".join(str(exc).split())
         raise SolverError(
             f"the LQR Riccati equation has no reliable stabilising solution ({msg}); check that the model is "
@@ -484,7 +496,7 @@ def lqg(
     tracking_time: float | None = None,
     u_limits: ArrayLike | None = None,
 ) -> Controller:
-    """LQG: discrete LQR with integral action (:func:`control.dlqr`) and a steady-state Kalman filter.
+    """LQG: discrete LQR with integral action (:func:`_dlqr`) and a steady-state Kalman filter.
 
     The regulator minimises ``sum x^T Q x + z^T Qi z + u~^T R u~`` on the model augmented with the
     integrators of the tracking errors ([FPW] sec. 8.5, 9.3); the estimator is the steady-state

@@ -423,8 +423,15 @@ def test_lqg_is_dlqr_plus_the_kalman_filter(toy_model):
     dm = design_model(toy_model, controlled="x")
     Aa = np.block([[dm.A, np.zeros((2, 1))], [-DT * dm.C, np.eye(1)]])
     Ba = np.vstack([dm.B, np.zeros((1, 1))])
-    K, _, E = control.dlqr(Aa, Ba, scipy.linalg.block_diag(Q, Qi), R)
-    np.testing.assert_allclose(np.hstack([ctrl.design["Kx"], ctrl.design["Kz"]]), K, rtol=1e-10)
+    Qa = scipy.linalg.block_diag(Q, Qi)
+    K, _, E = control.dlqr(Aa, Ba, Qa, R)
+    Kd = np.hstack([ctrl.design["Kx"], ctrl.design["Kz"]])
+    # control.dlqr's gain is itself consistent with its Riccati equation to about 5e-10 here
+    # (the gain recomputed from the closed loop's Lyapunov solution), ours to 1e-14
+    np.testing.assert_allclose(Kd, K, rtol=1e-7)
+    Acl = Aa - Ba @ Kd
+    P = scipy.linalg.solve_discrete_lyapunov(Acl.T, Qa + Kd.T @ R @ Kd)
+    np.testing.assert_allclose(np.linalg.solve(R + Ba.T @ P @ Ba, Ba.T @ P @ Aa), Kd, rtol=1e-11)
     ss = steady_state(LinearGaussianModel(A=dm.A, B=dm.B, C=dm.C, Q=W, R=V, dt=DT))
     np.testing.assert_allclose(ctrl.design["observer_gain"], ss.K, rtol=1e-10)
     np.testing.assert_allclose(ctrl.design["filter_gain"], ss.L, rtol=1e-10)
@@ -547,3 +554,24 @@ def test_designs_do_not_depend_on_state_units(toy_model, design):
     p2 = cl_poles(scaled, make(scaled, controlled="x"))
     # Riccati solutions and placements of a 3-state problem: 1e-7 relative after balancing
     assert _pole_error(p2, p1) < 1e-7
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_lqg_on_a_physical_model_does_not_depend_on_its_units(feedforward):
+    """The servo cylinder's 6-state linearisation in SI units (m beside Pa) and with its states in
+    their typical scales: the same regulator. In SI units the Riccati solution (control.dlqr) and
+    the feedforward's condition test (cond 4e18 raw, 5.9 equilibrated) used to fail."""
+    from plants import get_plant
+
+    p = get_plant("servo_cylinder")
+    G = p.linearize(p.operating_point())
+    s = p.state_scale
+    A, B, C = (np.asarray(m) for m in (G.A, G.B, G.C))
+    Gs = statespace(A * (s[None, :] / s[:, None]), B / s[:, None], C * s[None, :], G.D, 0,
+                    input_names=G.input_labels, output_names=G.output_labels)  # fmt: skip
+    poles = [
+        np.sort_complex(np.array(lqg(M, inputs="i", measured="x", controlled="x", dt=1e-3,
+                                     feedforward=feedforward).design["regulator_poles"]))  # fmt: skip
+        for M in (G, Gs)
+    ]
+    np.testing.assert_allclose(poles[0], poles[1], rtol=0, atol=1e-9)
