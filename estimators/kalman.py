@@ -1346,12 +1346,19 @@ def steady_state(model: LinearGaussianModel | IdentifiedModel) -> SteadyState:
         "check that (A, C) is detectable (every unstable mode is seen in the outputs) and that Q excites "
         "every mode on the unit circle"
     )
+    # solved with the states balanced (a diagonal similarity x = T xb, exact): P = T Pb T. States
+    # in mixed units (Pa beside m) otherwise leave the solution's small-unit block at rounding
+    # level, and the residual test below refused the swashplate pump's linearisation
+    _, (tb, _) = scipy.linalg.matrix_balance(At, permute=False, separate=True)
     try:
-        P = scipy.linalg.solve_discrete_are(At.T, C.T, Qd, R)
+        Pb = scipy.linalg.solve_discrete_are(
+            (At * (tb[None, :] / tb[:, None])).T, (C * tb[None, :]).T, Qd / np.outer(tb, tb), R
+        )
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise SolverError(
             f"the steady-state Riccati equation has no stabilising solution ({exc}); {hint}"
         ) from None
+    P = Pb * np.outer(tb, tb)
     P = 0.5 * (P + P.T)
     S = C @ P @ C.T + R
     S = 0.5 * (S + S.T)
@@ -1364,10 +1371,14 @@ def steady_state(model: LinearGaussianModel | IdentifiedModel) -> SteadyState:
     # check the solution: residual of the Riccati equation relative to its terms, and stability
     resid = At @ Pf @ At.T + Qd - P
     # the scale of the equation: its terms, and Q itself (for an innovations model P and Q~ vanish
-    # and only rounding of the size of Q = K Sigma K^T is left)
-    size = float(np.max(np.abs(P))) + float(np.max(np.abs(m.Q))) + float(np.max(np.abs(L @ S @ L.T))) + 1e-300
+    # and only rounding of the size of Q = K Sigma K^T is left), all in the balanced coordinates
+    # the equation was solved in (in raw units the largest entries, of the states in large units,
+    # would set the tolerance of all)
+    tt = np.outer(tb, tb)
+    size = (float(np.max(np.abs(P / tt))) + float(np.max(np.abs(m.Q / tt)))
+            + float(np.max(np.abs(L @ S @ L.T / tt))) + 1e-300)  # fmt: skip
     poles = np.linalg.eigvals(m.A - K @ C)
-    rel = float(np.max(np.abs(resid))) / size
+    rel = float(np.max(np.abs(resid / tt))) / size
     rho = float(np.max(np.abs(poles)))
     # 1e-8: a converged Riccati solution satisfies its equation to a few hundred ulp of its terms
     if not np.all(np.isfinite(P)) or rel > 1e-8 or rho >= 1.0:

@@ -620,3 +620,25 @@ def test_cli_bad_plant_options(capsys, vane_files, extra, match):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and match in lines[0], err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["swashplate_pump", "rotary_vane", "servo_cylinder"])
+def test_steady_state_filter_does_not_depend_on_the_state_units(name):
+    """A plant's linearised model in SI units (Pa beside rad) and with its states in their typical
+    scales: the same filter. The pump's was refused in SI units (Riccati residual 1.05e-8 of the
+    largest entry, the tolerance 1e-8) before the equation was solved and checked balanced."""
+    from estimators.kalman import steady_state
+
+    p = get_plant(name)
+    dt, t = p.rig_defaults.dt, p.state_scale
+    R = np.diag((1e-2 * p.output_scale) ** 2)
+    dist = {k: 0.02 * a for k, a in p.rig_defaults.amplitude.items() if a > 0}
+    m = plant_linear_model(p, dt, R=R, Q=np.diag((1e-4 * t) ** 2), disturbance=dist)
+    A, B, C = (np.asarray(a) for a in (m.A, m.B, m.C))
+    ms = LinearGaussianModel(A=A * (t[None, :] / t[:, None]), B=B / t[:, None], C=C * t[None, :], D=m.D,
+                             Q=np.asarray(m.Q) / np.outer(t, t), R=m.R, dt=dt)  # fmt: skip
+    s0, s1 = steady_state(m), steady_state(ms)
+    # rel 1e-8: the pump's P agrees to 6e-10 of its largest entry (the DARE's own accuracy)
+    P0 = np.asarray(s0.P_pred) / np.outer(t, t)
+    assert_allclose(P0, s1.P_pred, rtol=0, atol=1e-8 * np.abs(s1.P_pred).max())
+    assert_allclose(np.sort_complex(s0.poles), np.sort_complex(s1.poles), rtol=0, atol=1e-8)
