@@ -188,6 +188,9 @@ def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float)
             ]
         )
         N = scipy.linalg.block_diag(np.eye(2 * n), Z((nu + ny, nu + ny)))
+        # a diagonal similarity commutes with the diagonal N, so balancing M (dgebal) leaves the
+        # pencil's eigenvalues as they are and makes them accurate for mixed units
+        M, _ = scipy.linalg.matrix_balance(M, permute=False)
         with np.errstate(all="ignore"):
             lam = scipy.linalg.eigvals(M, N)
     lam = lam[np.isfinite(lam)]
