@@ -813,6 +813,56 @@ def colwise(fn: Any, a: NDArray[np.float64]) -> NDArray[np.float64]:
     return np.array([fn(a[:, j]) for j in range(a.shape[1])], dtype=float)
 
 
+def excitation_order(us: Sequence[NDArray[np.float64]], m_max: int, *, rtol: float = 1e-9) -> int:
+    """The largest ``m <= m_max`` for which the inputs are persistently exciting of order ``m``.
+
+    ``u`` is persistently exciting of order ``m`` when the block-Toeplitz covariance of
+    ``[u(t), u(t-1), ..., u(t-m+1)]`` is nonsingular (Ljung, *System Identification*, 2nd ed.,
+    1999, def. 13.2): a sine is of order 2, a sum of ``k`` sines of order ``2k``, a PRBS of
+    period ``P`` of order ``P - 1``. Computed from the R factor of the lagged-input matrix (each
+    record's rows, inputs scaled to unit RMS); a singular value below ``rtol`` of the largest is
+    a dependency. Records shorter than ``m`` contribute nothing; with fewer lagged rows than
+    columns in all, ``m_max`` is returned (too little data is reported by the order checks).
+    """
+    nu = us[0].shape[1]
+    rms = np.sqrt(np.mean(np.vstack(us) ** 2, axis=0))
+    rms = np.where(rms > 0, rms, 1.0)
+    c = m_max * nu
+    acc = QRAccumulator(c)
+    for u in us:
+        J = u.shape[0] - m_max + 1
+        if J <= 0:
+            continue
+        uc = u / rms
+        for a in range(0, J, acc.b):
+            b = min(J, a + acc.b)
+            blk = acc.block(b - a)
+            for j in range(m_max):
+                blk[:, j * nu : (j + 1) * nu] = uc[a + m_max - 1 - j : b + m_max - 1 - j]
+            acc.commit(b - a)
+    if acc.rows < c:
+        return m_max  # too few samples to tell; the order checks that follow refuse such records
+    R = acc.R
+    for m in range(m_max, 0, -1):
+        sv = np.linalg.svd(R[: m * nu, : m * nu], compute_uv=False)  # leading columns: lags 0..m-1
+        if sv[-1] > rtol * sv[0]:
+            return m
+    return 0
+
+
+def check_excitation_order(us: Sequence[NDArray[np.float64]], m: int, what: str) -> None:
+    """Refuse inputs that are not persistently exciting of order ``m`` (:func:`excitation_order`)
+    with a message naming the order they reach and what ``what`` needs."""
+    if m <= 0:
+        return
+    got = excitation_order(us, m)
+    if got < m:
+        raise IdentificationError(
+            f"the input is persistently exciting of order {got} only (a single sine gives 2), and {what} needs "
+            f"order {m}; excite with a richer input (PRBS, multisine) or ask for a lower order"
+        )
+
+
 def _check_excitation(exps: Sequence[Experiment]) -> None:
     """Refuse records without inputs or outputs, and constant channels."""
     first = exps[0]

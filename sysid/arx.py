@@ -549,6 +549,9 @@ def arx(
     nk_m = _order_matrix("nk", nk, (ny, nu))
     if method != "ls" and not nb_m.any():
         raise OptionError("instrumental variables need input terms (nb > 0); use method='ls'")
+    # nb input coefficients per channel need an input persistently exciting of order nb (Ljung
+    # 1999, sec. 13.4): otherwise the B polynomials are not determined by the data
+    _lti.check_excitation_order(prep.u, int(nb_m.max()), f"nb={int(nb_m.max())}")
     thetas, E2, cov, rows, p = _estimate(prep, na_m, nb_m, nk_m, method)
     L = max(int(na_m.max()), int((nk_m + nb_m - 1)[nb_m > 0].max()) if nb_m.any() else 0)
     A, B = _polys(thetas, na_m, nb_m, nk_m, L)

@@ -597,7 +597,7 @@ def read_mat(
         d = scipy.io.loadmat(p)
     except NotImplementedError:
         raise FileFormatError(f"{p} is a MATLAB v7.3 (HDF5) file; save it with save(..., '-v7')") from None
-    except (ValueError, TypeError, OSError) as exc:
+    except (ValueError, TypeError, OSError, scipy.io.matlab.MatReadError) as exc:
         raise FileFormatError(f"{p} is not a readable MATLAB file ({exc})") from None
     return _read_arrays(d, p, inputs, outputs, dt, samples, units, "mat")
 

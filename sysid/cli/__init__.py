@@ -90,6 +90,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SysIdError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
+        except MemoryError:
+            print("error: not enough memory for this request; ask for fewer samples or a smaller model",
+                  file=sys.stderr)  # fmt: skip
+            return 2
         except KeyboardInterrupt:
             print("error: interrupted", file=sys.stderr)
             return 130

@@ -29,6 +29,17 @@ class Formatter(argparse.RawDescriptionHelpFormatter):
     """Keeps the examples in the epilog as written."""
 
 
+def seed(text: str) -> int:
+    """argparse type of ``--seed``: an integer >= 0 (numpy's generators refuse negative seeds)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative; give a seed >= 0")
+    return value
+
+
 def parse_samples(text: str | None) -> slice | None:
     """``"START:STOP"`` (0-based, STOP exclusive, either may be empty) -> slice."""
     if text is None:

@@ -115,6 +115,13 @@ def run(args: argparse.Namespace) -> int:
     man_path = out / MANIFEST
     if man_path.exists() and not args.force:
         raise OutputExistsError(f"{man_path} exists; pass --force to regenerate the datasets")
+    if not args.force:
+        # every file this would write, checked before the first is written (no partial output)
+        existing = sorted(f for f in _record_files(names) if (out / f).exists())
+        if existing:
+            raise OutputExistsError(
+                f"{out / existing[0]} exists ({len(existing)} of the files to write do); pass --force to replace them"
+            )
     files = generate(out, names, overwrite=args.force)
     old = _manifest_files(man_path) if man_path.exists() else {}
     mine = _record_files(names)

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_samples, progress
+from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_samples, progress, seed
 from sysid.curves import fit_friction, fit_leakage, poly_powers, select_model
 from sysid.curves.fileio import curvefit_to_dict, save_curvefit
 from sysid.curves.result import CurveFit
@@ -187,7 +187,7 @@ def _common_fit_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--ci", default="jacobian", choices=["jacobian", "bootstrap"], help="interval method")
     p.add_argument("--n-boot", type=int, default=500, help="bootstrap replicates (default 500)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the bootstrap / cross-validation folds")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the bootstrap / cross-validation folds")
     p.add_argument("--json", action="store_true", help="print the result as JSON on stdout")
     add_output_args(p, what="output FIT.json (sysid-curvefit/1)")
 
@@ -237,7 +237,7 @@ def _table(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
 
             try:
                 raw = scipy.io.loadmat(path)
-            except (NotImplementedError, ValueError, TypeError, OSError) as exc:
+            except (NotImplementedError, ValueError, TypeError, OSError, scipy.io.matlab.MatReadError) as exc:
                 raise FileFormatError(f"{path} is not a readable MATLAB v5/v7 file ({exc})") from None
         else:
             try:

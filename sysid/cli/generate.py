@@ -9,7 +9,7 @@ from typing import Any
 from plants import get_plant
 from plants.base import Plant
 from plants.rig import SIGNALS, Excitation, RigDefaults, Sensor, excitation_signal, experiment, rig_test_method
-from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, progress
+from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, progress, seed
 from sysid.errors import OptionError
 from sysid.io import dataset_paths, write_dataset
 
@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--freq", metavar="F1[,F2]", help="sine frequencies, or chirp start,end [Hz]")
     p.add_argument("--snr", type=float, metavar="DB", help="white sensor noise at this SNR on every output")
     p.add_argument("--ideal-sensors", action="store_true", help="no sensor noise or quantisation")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     p.add_argument("--json", action="store_true", help="print a summary as JSON on stdout")
     add_output_args(p, what="output dataset NAME (writes NAME.csv and NAME.json)")
     p.set_defaults(func=run)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from sysid.cli._common import Formatter, emit_json, progress
+from sysid.cli._common import Formatter, emit_json, progress, seed
 from sysid.pipeline import RunConfig, plants_from_option, run_workbench
 from sysid.pipeline.report import summary_rows
 
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="plants to run (default: the five rig plants and the two other seed systems; 'all' adds the vane arm)",
     )
     p.add_argument("--quick", action="store_true", help="shorter records and smaller searches")
-    p.add_argument("--seed", type=int, default=0, help="seed offset for every record (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="seed offset for every record (default 0)")
     p.add_argument("--out", default="runs", help="parent folder of the run (default runs)")
     p.add_argument("--name", help="run folder name (default: a timestamp)")
     p.add_argument("--force", action="store_true", help="replace an existing run folder")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from sysid import signals
-from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats
+from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, seed
 from sysid.data import Experiment
 from sysid.errors import OptionError
 from sysid.io import write_dataset
@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--nu", type=int, default=1, help="number of channels (default 1)")
     p.add_argument("--names", metavar="A,B", help="channel names (default u1, u2, ...)")
     p.add_argument("--unit", default="", help="unit of the channels")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed, default=0, help="random seed (default 0)")
     p.add_argument("--levels", metavar="LO,HI", default="-1,1", help="levels or bounds (default -1,1)")
     p.add_argument("--band", metavar="LO,HI", help="band as fractions of Nyquist (gaussian, multisine, prbs)")
     p.add_argument("--order", type=int, help="prbs: register length")

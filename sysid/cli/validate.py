@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, progress
+from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, progress, seed
 from sysid.closedloop import (
     DESIGNS,
     REFERENCE_KINDS,
@@ -106,7 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     g.add_argument("--hold", type=float, metavar="S", help="steps: time per level; prbs: clock period [s]")
     g.add_argument("--frequency", type=float, metavar="HZ", help="sine frequency (default: 4 periods per run)")
-    g.add_argument("--seed", type=int, default=0, help="seed of the sensor noise and the PRBS (default 0)")
+    g.add_argument("--seed", type=seed, default=0, help="seed of the sensor noise and the PRBS (default 0)")
     d = p.add_argument_group("design")
     d.add_argument("--bandwidth", type=float, metavar="W", help="pole: closed-loop bandwidth [rad/s]")
     d.add_argument("--phase-margin", type=float, default=60.0, metavar="DEG", help="pid: phase margin (default 60)")
@@ -264,6 +264,24 @@ def _skyhook_run(
     return res, extra, desc
 
 
+def _check_reference_range(plant: Any, output: str, amplitude: float) -> None:
+    """Refuse reference steps that would take the controlled output outside its physical range
+    (the output's limits, else those of the state of the same name) about the operating point."""
+    ch = plant.outputs[plant.index("output", output)]
+    lo, hi = ch.limits
+    if not (math.isfinite(lo) or math.isfinite(hi)) and output in plant.state_names:
+        lo, hi = plant.states[plant.index("state", output)].limits
+    if not (math.isfinite(lo) or math.isfinite(hi)):
+        return
+    y0 = float(plant.operating_point().y[plant.index("output", output)])
+    reach = amplitude * float(np.max(np.abs(LEVELS)))
+    if y0 + reach > hi or y0 - reach < lo:
+        raise OptionError(
+            f"--amplitude {amplitude:g} takes {output} to {y0 - reach:.4g}..{y0 + reach:.4g} {ch.unit}, outside its "
+            f"range [{lo:g}, {hi:g}]; give a smaller amplitude"
+        )
+
+
 def run(args: argparse.Namespace) -> int:
     from plants import get_plant
 
@@ -279,8 +297,8 @@ def run(args: argparse.Namespace) -> int:
         _positive(v, o)
     if not (0 < args.phase_margin <= 90):
         raise OptionError(f"--phase-margin {args.phase_margin:g} must be in (0, 90] degrees")
-    if not math.isfinite(args.threshold):
-        raise OptionError(f"--threshold {args.threshold} must be a number (percent)")
+    if not (math.isfinite(args.threshold) and 0.0 <= args.threshold <= 100.0):
+        raise OptionError(f"--threshold {args.threshold:g} must be a fit in percent, 0 to 100")
     if args.seed < 0:
         raise OptionError(f"--seed {args.seed} must be >= 0")
     params = _params(args.set)
@@ -292,6 +310,8 @@ def run(args: argparse.Namespace) -> int:
         )
     check_channels(model, plant)
     inputs, measured, controlled = _channels(args, model)
+    if args.amplitude is not None and args.controller != "skyhook":
+        _check_reference_range(plant, controlled[0], args.amplitude)  # before the design work
     iu = [plant.input_names.index(n) for n in inputs]
     request = DesignRequest(
         inputs=inputs,

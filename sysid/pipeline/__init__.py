@@ -129,7 +129,10 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     name = config.name or _default_name()
     if not name or "/" in name or name.startswith("."):
         raise OptionError(f"run name {name!r} must be a plain folder name")
-    folder = Path(config.out) / name
+    out = Path(config.out)
+    if out.exists() and not out.is_dir():
+        raise OptionError(f"--out {out} is a file, not a folder; give a folder for the runs")
+    folder = out / name
     if folder.exists():
         if not config.force:
             raise OutputExistsError(f"{folder} exists; pass --force to replace it, or another --name")

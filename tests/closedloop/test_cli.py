@@ -129,7 +129,7 @@ def test_reference_options(with_toy, files, capsys):
         (["--controlled", "x", "--set", "gain=2"], r"does not take the parameter\(s\) \['gain'\]"),
         (["--controlled", "x", "--measure", "x,q"], "--measure 'x,q' names outputs the model lacks"),
         (["--controlled", "x", "--measure", "Fs"], "--measure must include the controlled output"),
-        (["--controlled", "x", "--seed", "-3"], "--seed -3"),
+        (["--controlled", "x", "--seed", "-3"], "--seed: -3 is negative"),
         (["--controlled", "x", "--model", "missing"], "does not exist"),
         (["--controlled", "x", "--exists"], "exists; pass --force"),
         (["--controlled", "x", "--controller", "pid", "--crossover", "500"], "Nyquist"),
