@@ -31,7 +31,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=Formatter,
     )
     p.add_argument("plant", metavar="PLANT", help="plant name (see 'sysid plants')")
-    p.add_argument("--signal", default="prbs", help=f"excitation: {'|'.join(SIGNALS)} (default prbs)")
+    p.add_argument("--signal", default=None, help=f"excitation: {'|'.join(SIGNALS)} (default prbs)")
     p.add_argument("--test", choices=None, metavar="friction|leakage", help="run a rig test protocol instead")
     p.add_argument("--duration", type=float, help="record length [s] (default: the plant's)")
     p.add_argument("--dt", type=float, help="sample time [s] (default: the plant's)")
@@ -69,8 +69,9 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
     rd: RigDefaults | None = plant.rig_defaults
     if rd is None:
         raise OptionError(f"{plant.name} has no rig defaults; give --duration, --dt and --amplitude")
-    if args.signal not in SIGNALS:
-        raise OptionError(f"unknown signal {args.signal!r}; use one of {', '.join(SIGNALS)}")
+    signal = args.signal or "prbs"
+    if signal not in SIGNALS:
+        raise OptionError(f"unknown signal {signal!r}; use one of {', '.join(SIGNALS)}")
     if args.duration is not None and not args.duration > 0:
         raise OptionError(f"--duration {args.duration} must be positive (seconds)")
     if args.dt is not None and not args.dt > 0:
@@ -78,10 +79,10 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
     freqs: tuple[float, ...] = ()
     if args.freq:
         freqs = tuple(parse_floats(args.freq, "--freq"))
-    elif args.signal in ("sine", "chirp"):
-        raise OptionError(f"a {args.signal} needs --freq ({'F1[,F2,...]' if args.signal == 'sine' else 'F0,F1'} in Hz)")
+    elif signal in ("sine", "chirp"):
+        raise OptionError(f"a {signal} needs --freq ({'F1[,F2,...]' if signal == 'sine' else 'F0,F1'} in Hz)")
     exc = Excitation(
-        kind=args.signal,
+        kind=signal,
         duration=args.duration if args.duration is not None else rd.duration,
         dt=args.dt if args.dt is not None else rd.dt,
         amplitude=_amplitudes(plant, rd, args.amplitude),
@@ -105,6 +106,15 @@ def run(args: argparse.Namespace) -> int:
     csv_path, json_path = dataset_paths(args.output)
     check_output(csv_path, args.force, json_path)
     if args.test is not None:
+        given = [f"--{k.replace('_', '-')}" for k in ("signal", "duration", "dt", "amplitude", "clock", "band", "freq",
+                                                      "snr") if getattr(args, k) is not None]  # fmt: skip
+        if args.ideal_sensors:
+            given.append("--ideal-sensors")
+        if given:
+            verb = "does" if len(given) == 1 else "do"
+            raise OptionError(
+                f"--test runs the plant's own {args.test} protocol; {', '.join(given)} {verb} not apply: leave them out"
+            )
         plant = get_plant(args.plant)
         method = rig_test_method(plant, args.test)
         progress(f"running the {args.test} test on {plant.name} ...")

@@ -140,3 +140,16 @@ def test_validate_checks_the_threshold_and_the_reference_range(capsys, tmp_path,
                                 "-o", str(out)])  # fmt: skip
     assert code == 2 and not out.exists()
     _one_error(err, match)
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--test", "leakage", "--duration", "-1"], "--duration does not apply"),
+        (["--test", "leakage", "--signal", "prbs", "--dt", "0.01"], "--signal, --dt do not apply"),
+    ],
+)
+def test_generate_refuses_options_a_rig_test_ignores(capsys, tmp_path, extra, match):
+    code, _, err = run(capsys, ["generate", "rotary_vane", *extra, "-o", str(tmp_path / "g")])
+    assert code == 2 and not list(tmp_path.iterdir())
+    _one_error(err, match)
