@@ -153,3 +153,17 @@ def test_generate_refuses_options_a_rig_test_ignores(capsys, tmp_path, extra, ma
     code, _, err = run(capsys, ["generate", "rotary_vane", *extra, "-o", str(tmp_path / "g")])
     assert code == 2 and not list(tmp_path.iterdir())
     _one_error(err, match)
+
+
+def test_resid_refuses_a_constant_input(capsys, tmp_path):
+    model = tmp_path / "m.json"
+    code, _, err = run(capsys, ["identify", str(DATASETS / "servo_cylinder_prbs"), "--inputs", "i", "--outputs",
+                                "x", "--order", "4", "-o", str(model)])  # fmt: skip
+    assert code == 0, err
+    t = np.arange(500) * 1e-3
+    x = 1e-3 * np.sin(2 * np.pi * t)
+    write_dataset(Experiment(np.full((500, 1), 0.01), x[:, None], 1e-3, input_names=["i"], output_names=["x"]),
+                  tmp_path / "const")  # fmt: skip
+    code, _, err = run(capsys, ["resid", str(model), str(tmp_path / "const")])
+    assert code == 2
+    _one_error(err, "is constant over the record")
