@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 from estimators.consistency import ConsistencyTest, from_statistic, nees_test, warn_if_inconsistent
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
-from sysid.models import IdentifiedModel
+from sysid.models import IdentifiedModel, state_scaling
 
 __all__ = [
     "LinearGaussianModel",
@@ -1349,7 +1349,7 @@ def steady_state(model: LinearGaussianModel | IdentifiedModel) -> SteadyState:
     # solved with the states balanced (a diagonal similarity x = T xb, exact): P = T Pb T. States
     # in mixed units (Pa beside m) otherwise leave the solution's small-unit block at rounding
     # level, and the residual test below refused the swashplate pump's linearisation
-    _, (tb, _) = scipy.linalg.matrix_balance(At, permute=False, separate=True)
+    tb = state_scaling(At)
     try:
         Pb = scipy.linalg.solve_discrete_are(
             (At * (tb[None, :] / tb[:, None])).T, (C * tb[None, :]).T, Qd / np.outer(tb, tb), R

@@ -66,7 +66,7 @@ from reduction._common import (
     stable_mask,
 )
 from sysid.errors import DimensionError, OptionError, SolverError
-from sysid.models import statespace
+from sysid.models import state_scaling, statespace
 
 __all__ = [
     "lyapunov_factor",
@@ -211,17 +211,6 @@ def _hammarling(T: NDArray[np.complex128], Z: NDArray[np.complex128], B: Array, 
 # ---------------------------------------------------------------------------------------------
 # Gramians and Hankel singular values
 # ---------------------------------------------------------------------------------------------
-def _diag_balance(A: Array) -> Array:
-    """Diagonal scaling ``s`` with ``diag(1/s) A diag(s)`` balanced (Parlett-Reinsch, no permutation).
-
-    The Hankel singular values and the reduced models do not depend on the state coordinates;
-    balancing first keeps badly scaled physical models (pressures in Pa beside positions in m)
-    from losing accuracy in the Schur decomposition.
-    """
-    _, (s, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-    return np.asarray(s, dtype=float)
-
-
 def _factors(A: Array, B: Array, C: Array, discrete: bool) -> tuple[Array, Array]:
     """``(Lc, Lo)`` from one Schur decomposition.
 
@@ -270,7 +259,7 @@ def _hsv_core(
 
     ``Lo^T Lc = U diag(hsv) V^T`` in the coordinates scaled by ``s`` (``x = diag(s) x_scaled``).
     """
-    s = _diag_balance(A)
+    s = state_scaling(A)
     Ab = A * (1.0 / s)[:, None] * s[None, :]
     Lc, Lo = _factors(Ab, B / s[:, None], C * s[None, :], discrete)
     # sigma_i = singular values of Lo^T Lc  [2, eq. 9]
@@ -363,7 +352,7 @@ def stable_unstable_split(sys: control.StateSpace) -> AdditiveSplit:
     # balance first (a diagonal similarity, exact): LAPACK's ordered Schur form (dgees) does not,
     # and on a physical model (Pa beside rad/s) the unbalanced form put the load emulator's
     # eigenvalues 82 % off on its diagonal. A = S Ab S^-1, Ab = Z T Z^T, so x = S Z W [xs; xu]
-    s = _diag_balance(A)
+    s = state_scaling(A)
     Ab = A * (s[None, :] / s[:, None])
     T, Z, ns = scipy.linalg.schur(Ab, output="real", sort=select)
     ns = int(ns)

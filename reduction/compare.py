@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from reduction._common import check_statespace, is_discrete, mode_rates, readonly, sample_time, stable_mask
 from sysid.errors import DimensionError, OptionError, SolverError
+from sysid.models import scale_states, state_scaling
 from sysid.signals import prbs
 
 __all__ = ["Comparison", "compare", "freqresp", "hinf_norm"]
@@ -77,9 +78,7 @@ def _freqresp_mats(A: Array, B: Array, C: Array, D: Array, pts: CArray) -> CArra
     pts = np.asarray(pts, dtype=complex)
     if n == 0:
         return np.broadcast_to(D.astype(complex), (len(pts), ny, nu)).copy()
-    A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-    B = B / scale[:, None]
-    C = C * scale[None, :]
+    A, B, C = scale_states(state_scaling(A), A, B, C)
     T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
     Bt = Z.conj().T @ B
     Ct = C @ Z
@@ -254,9 +253,7 @@ def _hinf_continuous(A: Array, B: Array, C: Array, D: Array, rtol: float) -> tup
         # states of a physical model (Pa beside m) to comparable sizes; unbalanced, the pencil's
         # eigenvalues near the axis are too inaccurate for the crossing test, and the iteration
         # stops early (0.3 % below the peak on the swashplate pump's linearisation)
-        A, (scale, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
-        B = B / scale[:, None]
-        C = C * scale[None, :]
+        A, B, C = scale_states(state_scaling(A), A, B, C)
     p = np.linalg.eigvals(A)
     # starting lower bound: sigma_max at 0, at the natural frequency of every pole
     # (Bruinsma-Steinbuch's initialisation, [1] sec. 3) and on a coarse logarithmic grid across

@@ -62,6 +62,7 @@ from reduction._common import (
     sample_time,
 )
 from sysid.errors import OptionError, SolverError
+from sysid.models import state_scaling
 
 __all__ = [
     "TimeScale",
@@ -426,7 +427,7 @@ def participation_factors(sys: control.StateSpace) -> Participation:
     A = np.asarray(sys.A, dtype=float)
     # p_ki does not change under diagonal scaling of the states (l_ki r_ki is invariant), but the
     # conditioning of the eigenvectors does: work on the diagonally balanced A
-    _, (sc, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    sc = state_scaling(A)
     A = A * (1.0 / sc)[:, None] * sc[None, :]
     lam, vl, vr = scipy.linalg.eig(A, left=True, right=True)
     # scipy: vl[:, i]^H A = lam_i vl[:, i]^H, so the left eigenvector (row) is l_i = vl[:, i]^H

@@ -40,6 +40,8 @@ __all__ = [
     "statespace",
     "minimal_realization",
     "tf_to_ss",
+    "state_scaling",
+    "scale_states",
     "save_model",
     "load_model",
     "load_statespace",
@@ -132,6 +134,31 @@ def _reachable_basis(A: NDArray[np.float64], B: NDArray[np.float64], rtol: float
     return basis[:, :n]
 
 
+def state_scaling(A: ArrayLike) -> NDArray[np.float64]:
+    """Diagonal scaling ``s`` (powers of 2) with ``diag(1/s) A diag(s)`` balanced, shape (n,).
+
+    LAPACK ``dgebal`` without permutation (:func:`scipy.linalg.matrix_balance`): an exact
+    similarity, so eigenvalues, frequency responses, Gramian-based quantities and Riccati
+    solutions transform exactly under it. A physical model whose states span many units (Pa beside
+    m and rad/s) is otherwise badly scaled for every eigen-, Schur- and Riccati solver; each
+    numerical routine of the workbench that takes such a model works on ``scale_states(...)`` of it.
+    """
+    import scipy.linalg
+
+    A = np.asarray(A, dtype=float)
+    if A.shape[0] == 0:
+        return np.ones(0)
+    return np.asarray(scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0], dtype=float)
+
+
+def scale_states(
+    s: NDArray[np.float64], A: ArrayLike, B: ArrayLike, C: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """``(diag(1/s) A diag(s), diag(1/s) B, C diag(s))``: the model in the states ``xb = x / s``."""
+    A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
+    return A * (s[None, :] / s[:, None]), B / s[:, None], C * s[None, :]
+
+
 def minimal_realization(sys: control.StateSpace, *, rtol: float = 1e-12) -> control.StateSpace:
     """The reachable and observable part of a state-space model (a Kalman decomposition).
 
@@ -152,16 +179,13 @@ def minimal_realization(sys: control.StateSpace, *, rtol: float = 1e-12) -> cont
         controller design, a wrongly removed mode is not (a tf2ss realisation of a controller with
         a double integrator loses it at 1e-9).
     """
-    import scipy.linalg
-
     A = np.asarray(sys.A, dtype=float)
     n = A.shape[0]
     if n == 0:
         return sys
     B, C, D = (np.asarray(m, dtype=float) for m in (sys.B, sys.C, sys.D))
-    _, (sc, _perm) = scipy.linalg.matrix_balance(A, separate=True, permute=False)
-    T, Ti = np.diag(sc), np.diag(1.0 / sc)
-    Ab, Bb, Cb = Ti @ A @ T, Ti @ B, C @ T
+    sc = state_scaling(A)
+    Ab, Bb, Cb = scale_states(sc, A, B, C)
     # the ranks are decided on unit-norm input columns and output rows (scaling a channel changes
     # neither reachability nor observability, but a 1e-2 input beside a 1e2 one would hide modes)
     bn = np.linalg.norm(Bb, axis=0)

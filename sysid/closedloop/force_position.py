@@ -49,6 +49,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sysid.closedloop import _checks as chk
 from sysid.errors import OptionError, SolverError
+from sysid.models import scale_states, state_scaling
 
 __all__ = [
     "load_poles",
@@ -90,8 +91,7 @@ def _balanced(A: Array, B: Array, C: Array) -> tuple[Array, Array, Array]:
     sizes, metres and pascals, would cost the eigenvalue solvers their accuracy)."""
     if A.shape[0] == 0:
         return A, B, C
-    t = scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0]
-    return A * (t[None, :] / t[:, None]), B / t[:, None], C * t[None, :]
+    return scale_states(state_scaling(A), A, B, C)
 
 
 def transmission_zeros(sys: control.StateSpace, input: str, output: str, *, rtol: float = 1e-10) -> CArray:

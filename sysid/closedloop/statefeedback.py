@@ -49,6 +49,7 @@ from sysid.closedloop.controllers import (
 )
 from sysid.data import thaw
 from sysid.errors import OptionError, SolverError
+from sysid.models import state_scaling
 
 __all__ = ["bessel_poles", "place", "lqg", "two_dof"]
 
@@ -78,26 +79,15 @@ def bessel_poles(order: int, bandwidth: float, *, dt: float | None = None) -> ND
     return np.exp(s * chk.number("dt", dt, lo=0.0, lo_open=True))
 
 
-def _balance(A: Array) -> Array:
-    """Diagonal ``T`` (powers of 2) with ``T^-1 A T`` balanced (:func:`scipy.linalg.matrix_balance`).
-
-    Eigenvalues, Riccati solutions and gains transform exactly under it; physical states of very
-    different sizes (m and Pa) would otherwise cost the solvers their accuracy.
-    """
-    if A.shape[0] == 0:
-        return np.ones(0)
-    return scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0]
-
-
 def _place(A: Array, B: Array, poles: NDArray[np.complex128], what: str) -> Array:
     """``K`` with ``eig(A - B K) = poles`` (scipy's place_poles), checked.
 
-    Placed in balanced coordinates ``x = T xb`` (:func:`_balance`; ``K = Kb T^-1``). A
+    Placed in balanced coordinates ``x = T xb`` (:func:`sysid.models.state_scaling`; ``K = Kb T^-1``). A
     rank-deficient ``B`` (redundant inputs, or for an observer collinear measurements) is reduced
     first: with ``B = U_r S_r V_r^T`` (SVD, rank ``r``) the placement is done for ``B_r = U_r S_r``
     and ``K = V_r K_r`` (the minimum-norm gain with ``B K = B_r K_r``).
     """
-    T = _balance(A)
+    T = state_scaling(A)
     Ab, Bb = A * (T[None, :] / T[:, None]), B / T[:, None]
     U, sv, Vt = np.linalg.svd(Bb, full_matrices=False)
     r = int(np.sum(sv > sv[0] * max(B.shape) * np.finfo(float).eps)) if sv.size and sv[0] > 0 else 0
@@ -160,7 +150,7 @@ def _reference_gains(dm: DesignModel) -> tuple[Array, Array]:
 def _dlqr(A: Array, B: Array, Q: Array, R: Array) -> tuple[Array, NDArray[np.complex128]]:
     """The discrete LQR gain in balanced coordinates, checked: ``(K, eig(A - B K))``.
 
-    With ``x = T xb`` (:func:`_balance`) the problem is ``(T^-1 A T, T^-1 B, T Q T, R)`` and
+    With ``x = T xb`` (:func:`sysid.models.state_scaling`) the problem is ``(T^-1 A T, T^-1 B, T Q T, R)`` and
     ``K = Kb T^-1``. The Riccati equation is solved by :func:`scipy.linalg.solve_discrete_are`,
     which also balances its symplectic pencil (``balanced=True``), and
     ``Kb = (R + Bb' P Bb)^-1 Bb' P Ab`` ([FPW] sec. 9.2). ``control.dlqr`` (SLICOT SB02OD, or
@@ -168,7 +158,7 @@ def _dlqr(A: Array, B: Array, Q: Array, R: Array) -> tuple[Array, NDArray[np.com
     inputs and of the states it was given: the servo's current-to-velocity loop in SI units, the
     vapour-compression loop after balancing. Failures and accuracy warnings become a SolverError.
     """
-    Tb = _balance(A)
+    Tb = state_scaling(A)
     Ab, Bb, Qb = A * (Tb[None, :] / Tb[:, None]), B / Tb[:, None], Q * np.outer(Tb, Tb)
     Qb, Rs = 0.5 * (Qb + Qb.T), 0.5 * (R + R.T)
     try:
@@ -580,7 +570,7 @@ def lqg(
         Sm = None
         noise = "default"
     # the filter in balanced coordinates x = T xb too: K = T Kb, L = T Lb
-    Tk = _balance(dm.A)
+    Tk = state_scaling(dm.A)
     lg = LinearGaussianModel(
         A=dm.A * (Tk[None, :] / Tk[:, None]), B=dm.B / Tk[:, None], C=dm.C * Tk[None, :], D=dm.D,
         Q=Wm / np.outer(Tk, Tk), R=Vm, S_cross=None if Sm is None else Sm / Tk[:, None], dt=dm.dt,
