@@ -844,20 +844,33 @@ def excitation_order(us: Sequence[NDArray[np.float64]], m_max: int, *, rtol: flo
             acc.commit(b - a)
     if acc.rows < c:
         return m_max  # too few samples to tell; the order checks that follow refuse such records
-    R = acc.R
+    return _excitation_order_of_r(acc.R, nu, m_max, rtol)
+
+
+def _excitation_order_of_r(R: NDArray[np.float64], nu: int, m_max: int, rtol: float = 1e-9) -> int:
+    """:func:`excitation_order` from the R factor of a matrix whose first ``m_max nu`` columns are
+    the inputs at lags ``0 .. m_max - 1`` (scaled to unit RMS), lag by lag."""
     for m in range(m_max, 0, -1):
-        sv = np.linalg.svd(R[: m * nu, : m * nu], compute_uv=False)  # leading columns: lags 0..m-1
+        sv = np.linalg.svd(R[: m * nu, : m * nu], compute_uv=False)
         if sv[-1] > rtol * sv[0]:
             return m
     return 0
 
 
-def check_excitation_order(us: Sequence[NDArray[np.float64]], m: int, what: str) -> None:
+def check_excitation_order(
+    us: Sequence[NDArray[np.float64]], m: int, what: str, *, R: NDArray[np.float64] | None = None
+) -> None:
     """Refuse inputs that are not persistently exciting of order ``m`` (:func:`excitation_order`)
-    with a message naming the order they reach and what ``what`` needs."""
+    with a message naming the order they reach and what ``what`` needs. ``R``: an R factor already
+    at hand whose leading columns are the unit-RMS inputs at lags ``0, 1, ...`` (subspace
+    identification's block-Hankel factor), used when it holds ``m`` lags."""
     if m <= 0:
         return
-    got = excitation_order(us, m)
+    nu = us[0].shape[1]
+    if R is not None and R.shape[1] >= m * nu:
+        got = _excitation_order_of_r(R, nu, m)
+    else:
+        got = excitation_order(us, m)
     if got < m:
         raise IdentificationError(
             f"the input is persistently exciting of order {got} only (a single sine gives 2), and {what} needs "

@@ -647,15 +647,16 @@ def _run(
     else:
         n_max = DEFAULT_MAX_ORDER
     s, p, f = _horizons(prep, n_max, horizon)
-    if fixed is not None:
-        # an order-n model needs at least an input persistently exciting of order n (2n for every
-        # n-th order system, Ljung 1999, sec. 13.4; n is the bound that certainly fails below it)
-        _lti.check_excitation_order(prep.u, fixed, f"a model of order {fixed}")
     # step 1: scale to unit RMS and factor the Hankel matrix
     su, sy = prep.u_rms, prep.y_rms
     us = [u / su for u in prep.u]
     ys = [y / sy for y in prep.y]
     R = _hankel_r(us, ys, s)
+    if fixed is not None:
+        # an order-n model needs at least an input persistently exciting of order n (2n for every
+        # n-th order system, Ljung 1999, sec. 13.4; n is the bound that certainly fails below it);
+        # the Hankel factor's leading columns are the unit-RMS inputs at lags 0 .. s-1
+        _lti.check_excitation_order(us, fixed, f"a model of order {fixed}", R=R)
     J = sum(N - s + 1 for N in prep.lengths)
     fac = _Factor(R, s, nu, ny, J)
     if p is None:
