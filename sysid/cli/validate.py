@@ -299,8 +299,6 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(f"--phase-margin {args.phase_margin:g} must be in (0, 90] degrees")
     if not (math.isfinite(args.threshold) and 0.0 <= args.threshold <= 100.0):
         raise OptionError(f"--threshold {args.threshold:g} must be a fit in percent, 0 to 100")
-    if args.seed < 0:
-        raise OptionError(f"--seed {args.seed} must be >= 0")
     params = _params(args.set)
     plant = get_plant(args.plant)
     model = load_model(Path(args.model))

@@ -39,6 +39,15 @@ def sine(tmp_path):
     return tmp_path / "sine"
 
 
+@pytest.fixture(scope="module")
+def servo_model(tmp_path_factory):
+    """An order-4 N4SID model of the servo cylinder's position from its shipped PRBS record."""
+    model = tmp_path_factory.mktemp("model") / "servo.json"
+    assert main(["identify", str(DATASETS / "servo_cylinder_prbs"), "--inputs", "i", "--outputs", "x", "--order", "4",
+                 "-o", str(model)]) == 0  # fmt: skip
+    return model
+
+
 def test_excitation_order_of_standard_signals():
     rng = np.random.default_rng(0)
     t = np.arange(4000)
@@ -130,14 +139,10 @@ def test_datasets_writes_nothing_when_one_file_exists(capsys, tmp_path):
         (["--amplitude", "1e6"], "outside its range"),
     ],
 )
-def test_validate_checks_the_threshold_and_the_reference_range(capsys, tmp_path, extra, match):
-    model = tmp_path / "servo.json"
-    code, _, err = run(capsys, ["identify", str(DATASETS / "servo_cylinder_prbs"), "--inputs", "i", "--outputs",
-                                "x", "--order", "4", "-o", str(model)])  # fmt: skip
-    assert code == 0, err
+def test_validate_checks_the_threshold_and_the_reference_range(capsys, tmp_path, servo_model, extra, match):
     out = tmp_path / "v.json"
-    code, _, err = run(capsys, ["validate", str(model), "--plant", "servo_cylinder", "--controller", "pid", *extra,
-                                "-o", str(out)])  # fmt: skip
+    args = ["validate", str(servo_model), "--plant", "servo_cylinder", "--controller", "pid", *extra, "-o", str(out)]
+    code, _, err = run(capsys, args)
     assert code == 2 and not out.exists()
     _one_error(err, match)
 
@@ -155,15 +160,11 @@ def test_generate_refuses_options_a_rig_test_ignores(capsys, tmp_path, extra, ma
     _one_error(err, match)
 
 
-def test_resid_refuses_a_constant_input(capsys, tmp_path):
-    model = tmp_path / "m.json"
-    code, _, err = run(capsys, ["identify", str(DATASETS / "servo_cylinder_prbs"), "--inputs", "i", "--outputs",
-                                "x", "--order", "4", "-o", str(model)])  # fmt: skip
-    assert code == 0, err
+def test_resid_refuses_a_constant_input(capsys, tmp_path, servo_model):
     t = np.arange(500) * 1e-3
     x = 1e-3 * np.sin(2 * np.pi * t)
     write_dataset(Experiment(np.full((500, 1), 0.01), x[:, None], 1e-3, input_names=["i"], output_names=["x"]),
                   tmp_path / "const")  # fmt: skip
-    code, _, err = run(capsys, ["resid", str(model), str(tmp_path / "const")])
+    code, _, err = run(capsys, ["resid", str(servo_model), str(tmp_path / "const")])
     assert code == 2
     _one_error(err, "is constant over the record")
