@@ -74,31 +74,15 @@ def run_identification(ctx: PlantRun) -> dict[str, Any]:
     ctx.models["arx"], ctx.models["n4sid"], ctx.models["pem"] = res.arx, res.n4sid, res.pem
     na, nb, nk = res.arx_orders
     integ = list(recipe.integrating)
-    report["arx"] = {
-        "orders": {"na": na, "nb": nb, "nk": nk},
-        "nx": res.arx.nx,
-        "fit": _score(res.arx, val),
-        "stable": _stable(res.arx),
-        "integrating": integ,
-        "warnings": list(res.warnings["arx"]),
-    }
+    def summary(method: str, **extra: Any) -> dict[str, Any]:
+        m = getattr(res, method)
+        return {**extra, "nx": m.nx, "fit": _score(m, val), "stable": _stable(m), "integrating": integ,
+                "warnings": list(res.warnings[method])}  # fmt: skip
+
+    report["arx"] = summary("arx", orders={"na": na, "nb": nb, "nk": nk})
     sel = res.n4sid.provenance.get("order_selection", {})
-    report["n4sid"] = {
-        "nx": res.n4sid.nx,
-        "fit": _score(res.n4sid, val),
-        "stable": _stable(res.n4sid),
-        "integrating": integ,
-        "warnings": list(res.warnings["n4sid"]),
-        "order_selection": _selection_summary(sel),
-    }
-    report["pem"] = {
-        "nx": res.pem.nx,
-        "fit": _score(res.pem, val),
-        "stable": _stable(res.pem),
-        "integrating": integ,
-        "warnings": list(res.warnings["pem"]),
-        "cost": res.pem.provenance.get("pem", {}),
-    }
+    report["n4sid"] = {**summary("n4sid"), "order_selection": _selection_summary(sel)}
+    report["pem"] = {**summary("pem"), "cost": res.pem.provenance.get("pem", {})}
 
     for name in ("arx", "n4sid", "pem"):
         save_model(ctx.models[name], folder / f"{name}.json", overwrite=True)
