@@ -97,6 +97,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from plants._integrate import FUNC_TYPE
 from plants.base import CompiledPlant, Integrator, OperatingPoint, Plant
+from reduction._linalg import is_hurwitz, scaled_inverse
 from reduction.singular_perturbation import residualize
 from sysid.errors import DimensionError, OptionError, PlantError
 from sysid.models import statespace
@@ -210,7 +211,8 @@ def _workspace(nx, ns, nf, nu):  # pragma: no cover - compiled
 @njit(cache=True)
 def _newton_state(ns, nf, nu):  # pragma: no cover - compiled
     """The solver's memory: predictor anchor (z, x_s, u), G_z^-1, K, K_u, df_s/dz, [eta_old, Jacobian
-    evaluations, residual evaluations, largest real part of the boundary layer's eigenvalues], and
+    evaluations, residual evaluations, -1 if the boundary layer was attracting where the Jacobian was
+    last evaluated, else +1], and
     the point (z, x_s, u) where the Jacobian was last evaluated."""
     return (
         np.zeros(nf),
@@ -294,49 +296,10 @@ def _correction(Ginv, G, Z, xscale, d):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _scaled_cond(M, Z, xscale):  # pragma: no cover - compiled
-    """1-norm condition number ``|Ms|_1 |Ms^-1|_1`` of ``M`` (nf, nf) with columns in units of the
-    unknowns' scales and rows normalised (units, pressures in Pa beside positions in m, would
-    otherwise decide it); ``inf`` when singular. The 1-norm needs one LU, not an SVD."""
-    n = M.shape[0]
-    Ms = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            Ms[i, j] = M[i, j] * xscale[Z[j]]
-        m = 0.0
-        for j in range(n):
-            m = max(m, abs(Ms[i, j]))
-        if m == 0.0:
-            return np.inf
-        for j in range(n):
-            Ms[i, j] /= m
-    if np.linalg.det(Ms) == 0.0:
-        return np.inf
-    Mi = np.linalg.inv(Ms)
-    a = 0.0
-    b = 0.0
-    for j in range(n):
-        ca = 0.0
-        cb = 0.0
-        for i in range(n):
-            ca += abs(Ms[i, j])
-            cb += abs(Mi[i, j])
-        a = max(a, ca)
-        b = max(b, cb)
-    c = a * b
-    return c if np.isfinite(c) else np.inf
-
-
-@njit(cache=True)
-def _max_real_eig(M):  # pragma: no cover - compiled
-    """Largest real part of the eigenvalues of ``M`` (nf, nf): closed form for nf <= 2, else LAPACK."""
-    n = M.shape[0]
-    if n == 1:
-        return M[0, 0]
-    if n == 2:
-        tr = 0.5 * (M[0, 0] + M[1, 1])
-        disc = tr * tr - (M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0])
-        return tr + np.sqrt(disc) if disc > 0.0 else tr
-    return np.max(np.linalg.eigvals(M.astype(np.complex128)).real)
+    """1-norm condition number of ``M`` (nf, nf) with columns in units of the unknowns' scales and
+    rows normalised (units, pressures in Pa beside positions in m, would otherwise decide it);
+    ``inf`` when singular (:func:`reduction._linalg.scaled_inverse`)."""
+    return scaled_inverse(M, xscale[Z], np.empty(M.shape))
 
 
 @njit(cache=True)
@@ -384,10 +347,23 @@ def _refresh(f, S, Z, Cf, rk, rg, xscale, uscale, xs, z, u, p, st, ws, check):  
             Gz[i, jj] = JG[i, Z[jj]]
             # d phi / dz: the coordinate rows (a rate coordinate: g d f_k / dz)
             Phiz[i, jj] = rg[i] * Jf[rk[i], Z[jj]] if rk[i] >= 0 else Cf[i, Z[jj]]
-    if not (_scaled_cond(Gz, Z, xscale) < _MAX_COND) or not (_scaled_cond(Phiz, Z, xscale) < _MAX_COND):
+    cs = np.empty(nf)
+    for i in range(nf):
+        cs[i] = xscale[Z[i]]
+    Gi = np.empty((nf, nf))
+    Pi = np.empty((nf, nf))
+    if not (scaled_inverse(Gz, cs, Gi) < _MAX_COND) or not (scaled_inverse(Phiz, cs, Pi) < _MAX_COND):
         return _SINGULAR
-    Gi = np.linalg.inv(Gz)
-    st[7][3] = _max_real_eig(Gz @ np.linalg.inv(Phiz))
+    # the boundary layer's Jacobian G_z (d phi/dz)^-1 is similar to (d phi/dz)^-1 G_z, here in
+    # units of the unknowns' scales
+    Nz = np.empty((nf, nf))
+    for i in range(nf):
+        for jj in range(nf):
+            v = 0.0
+            for m in range(nf):
+                v += Pi[i, m] * Gz[m, jj]
+            Nz[i, jj] = v * cs[jj] / cs[i]
+    st[7][3] = -1.0 if is_hurwitz(Nz) else 1.0
     if check and st[7][3] >= 0.0:
         return _REPELLING
     for i in range(nf):
