@@ -3,7 +3,8 @@
 - N4SID (MOESP, order 6, automatic horizons) on 2x2, n = 6 data at N = 2k, 20k, 200k, as a
   multiple of one LAPACK QR (``dgeqrf``: the faster of ``scipy.linalg.qr(mode='r')`` and
   ``numpy.linalg.qr(mode='r')``) of the block-Hankel data matrix of the same window, prebuilt in
-  Fortran order. Goals (issue 4): <= 2x at 2k, <= 1.0x at 200k.
+  Fortran order, timed in rounds alternating with n4sid's (the ratio is the median of the rounds'
+  ratios: bench.run.paired_times). Goals (issue 4): <= 2x at 2k, <= 1.0x at 200k.
 - Peak traced memory of that N4SID at N = 200k against the size of the Hankel matrix.
 - ARX (2x2, na = nb = 2, nk = 1) at N = 1e6, against ``numpy.linalg.lstsq`` on the prebuilt
   regressor. Goal: <= 1.5x. The ARX call includes what it returns: operating point, covariance,
@@ -30,7 +31,7 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
-from bench.run import Row, best_time, peak_memory
+from bench.run import Row, best_time, paired_times, peak_memory
 from sysid import arx, metrics, pem, subspace
 from sysid.data import Experiment, split
 
@@ -79,11 +80,15 @@ def bench_n4sid(quick: bool) -> list[Row]:
         m = subspace.n4sid(exp, 6)
         s = m.provenance["subspace"]["window"]
         H = _hankel(exp, s)
-        t_ours = best_time(lambda exp=exp: subspace.n4sid(exp, 6), repeat=5 if N < 200000 else 3)
-        t_sp = best_time(lambda H=H: scipy.linalg.qr(H, mode="r", check_finite=False), repeat=5 if N < 200000 else 3)
-        t_np = best_time(lambda H=H: np.linalg.qr(H, mode="r"), repeat=5 if N < 200000 else 3)
-        base = min(t_sp, t_np)
-        ratio = t_ours / base
+        t_sp = best_time(lambda H=H: scipy.linalg.qr(H, mode="r", check_finite=False), repeat=3)
+        t_np = best_time(lambda H=H: np.linalg.qr(H, mode="r"), repeat=3)
+        # the faster of the two QRs, timed again in rounds alternating with n4sid's
+        qr = (lambda H=H: np.linalg.qr(H, mode="r")) if t_np <= t_sp else (
+            lambda H=H: scipy.linalg.qr(H, mode="r", check_finite=False)
+        )
+        t_ours, base, ratio = paired_times(
+            lambda exp=exp: subspace.n4sid(exp, 6), qr, rounds=9 if N < 200000 else 3, min_time=0.1
+        )
         goal = goals.get(N)
         rows.append(
             Row(
@@ -92,7 +97,7 @@ def bench_n4sid(quick: bool) -> list[Row]:
                 t_ours,
                 "s",
                 baseline=f"dgeqrf of the {H.shape[0]}x{H.shape[1]} Hankel matrix: {base * 1e3:.3g} ms "
-                f"(scipy {t_sp * 1e3:.3g}, numpy {t_np * 1e3:.3g})",
+                f"(scipy {t_sp * 1e3:.3g}, numpy {t_np * 1e3:.3g}); ratio: median of alternating rounds",
                 ratio=ratio,
                 goal=f"<= {goal:g}x" if goal else "",
                 met=None if goal is None else bool(ratio <= goal),

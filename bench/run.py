@@ -65,6 +65,32 @@ def best_time(fn: Callable[[], Any], *, repeat: int = 5, min_time: float = 0.2) 
     return best
 
 
+def paired_times(
+    fn: Callable[[], Any], base: Callable[[], Any], *, rounds: int = 9, min_time: float = 0.1
+) -> tuple[float, float, float]:
+    """``(t_fn, t_base, ratio)``: the two timed in alternating rounds (each round loops to at least
+    ``min_time``), their best round means [s], and the median of the per-round ratios ``fn / base``.
+
+    Interleaving puts both under the same machine load round by round, so a burst of background
+    work changes one round's pair, not the ratio of two measurements taken seconds apart.
+    """
+    fn()
+    base()
+
+    def mean_time(f: Callable[[], Any]) -> float:
+        n, t0 = 0, time.perf_counter()
+        while True:
+            f()
+            n += 1
+            el = time.perf_counter() - t0
+            if el >= min_time:
+                return el / n
+
+    pairs = [(mean_time(fn), mean_time(base)) for _ in range(rounds)]
+    ratios = sorted(a / b for a, b in pairs)
+    return min(a for a, _ in pairs), min(b for _, b in pairs), ratios[len(ratios) // 2]
+
+
 def peak_memory(fn: Callable[[], Any]) -> float:
     """Peak Python-heap allocation [MiB] of ``fn()`` (tracemalloc; numpy buffers are traced)."""
     tracemalloc.start()

@@ -554,7 +554,7 @@ def _tri_lstsq(R: NDArray[np.float64], b: NDArray[np.float64], rcond: float = 1e
     d = np.abs(np.diag(R))
     if d.min() > rcond * max(d.max(), np.finfo(float).tiny) * 10:
         try:
-            return scipy.linalg.solve_triangular(R, b)
+            return scipy.linalg.solve_triangular(R, b, check_finite=False)
         except (np.linalg.LinAlgError, ValueError):
             pass
     return np.linalg.lstsq(R, b, rcond=rcond)[0]
@@ -734,13 +734,13 @@ def kalman_gain(
     Abar = A - S @ Ri @ C
     for solver in ("doubling", "schur"):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                if solver == "doubling":
-                    P = _dare_doubling(Abar.T, C.T, Qbar, R)
-                    if P is None:
-                        continue
-                else:
+            if solver == "doubling":
+                P = _dare_doubling(Abar.T, C.T, Qbar, R)
+                if P is None:
+                    continue
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
                     P = scipy.linalg.solve_discrete_are(Abar.T, C.T, Qbar, R)
             Lam = C @ P @ C.T + R
             K = (A @ P @ C.T + S) @ np.linalg.inv(Lam)

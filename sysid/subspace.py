@@ -235,17 +235,18 @@ def _arx_aic_lag(F: _Factor, kmin: int, kmax: int, feedthrough: bool) -> int:
     for j in range(kmax + 1):
         cols += list(range(j * nu, (j + 1) * nu)) + list(range(s * nu + j * ny, s * nu + (j + 1) * ny))
     Rl = scipy.linalg.qr(F.R[:, cols], mode="r")[0]
-    best, best_k = np.inf, kmin
-    floor = np.full(ny, LAMBDA_FLOOR)  # scaled data: unit variances
-    for k in range(kmin, kmax + 1):
+    ks = range(kmin, kmax + 1)
+    E2 = np.empty((len(ks), ny, ny))
+    d = np.empty(len(ks))
+    for i, k in enumerate(ks):
         r0 = k * (nu + ny) + (nu if feedthrough else 0)
-        yk = slice(k * (nu + ny) + nu, (k + 1) * (nu + ny))
-        E = Rl[r0:, yk]
-        d = r0 * ny
-        aic = J * _logdet(E.T @ E / J, floor) + 2 * d  # Akaike's criterion (Ljung 1999, ch. 16)
-        if aic < best:
-            best, best_k = aic, k
-    return best_k
+        E = Rl[r0:, k * (nu + ny) + nu : (k + 1) * (nu + ny)]
+        E2[i] = E.T @ E / J
+        d[i] = r0 * ny
+    E2 = 0.5 * (E2 + E2.transpose(0, 2, 1)) + LAMBDA_FLOOR * np.eye(ny)  # scaled data: unit variances
+    sign, ld = np.linalg.slogdet(E2)
+    aic = J * np.where(sign > 0, ld, -np.inf) + 2 * d  # Akaike's criterion (Ljung 1999, ch. 16)
+    return kmin + int(np.argmin(aic))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -295,7 +296,9 @@ class _Core:
                 G = scipy.linalg.solve_triangular(Ry, G, trans="T")  # Ry^-T G
                 self.Winv = Ry.T
                 self.Ry = Ry
-        self.Usvd, sv, _ = np.linalg.svd(G, full_matrices=True)
+        # G is (f ny, columns of R) with f ny <= its columns: U is square either way, and the
+        # right singular vectors are not needed
+        self.Usvd, sv = scipy.linalg.svd(G, full_matrices=False, check_finite=False)[:2]
         self.sv_raw = sv
         self.sv = sv if weighting == "cva" else sv / math.sqrt(F.J)
 
@@ -319,13 +322,20 @@ class _Core:
         # step 5: B, D (and, by the simulation regression, the initial states of the records and
         # their fitted outputs)
         sim = None
-        if _lti.spectral_radius(A) < 1.0:
-            B, D, sim = _bd_simulation(A, C, *self.records, self.feedthrough)
+        eig = np.linalg.eig(A)
+        if A.size == 0 or np.max(np.abs(eig[0])) < 1.0:
+            B, D, sim = _bd_simulation(A, C, *self.records, self.feedthrough, eig=eig)
         else:
             B, D = self._bd_moesp(A, C, n)
         # step 6: Kalman states and residual covariances
         J = F.J
-        Xp = self.MO @ np.linalg.pinv(Gam).T
+        sv_n = self.sv_raw[:n]
+        if self.Winv is None and n > 0 and sv_n[-1] > 1e-13 * sv_n[0]:
+            # Gam = U1 diag(sqrt(sv)) with orthonormal U1: its pseudo-inverse needs no SVD
+            pinv_gam = (U1 / np.sqrt(sv_n)).T
+        else:
+            pinv_gam = np.linalg.pinv(Gam)
+        Xp = self.MO @ pinv_gam.T
         Xp1 = self.MO1 @ np.linalg.pinv(Gam[:-ny]).T
         Up, Ypp = F.U(p, p + 1), F.Y(p, p + 1)
         rw = Xp1 - Xp @ A.T - Up @ B.T
@@ -380,6 +390,8 @@ def _bd_simulation(
     us: Sequence[NDArray[np.float64]],
     ys: Sequence[NDArray[np.float64]],
     feedthrough: bool,
+    *,
+    eig: tuple[NDArray[Any], NDArray[Any]] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[list[Any], list[Any]]]:
     """B, D and the initial states of the records minimising the simulation error for fixed A, C.
 
@@ -391,12 +403,12 @@ def _bd_simulation(
     ``D`` and ``x0`` (MATLAB's n4sid B, D regression). In the modal basis
     ``A = V diag(l) V^-1`` the regressors are first-order filters ``u_j / (q - l_k)`` weighted by
     ``C V`` (O(N nx nu) work); a defective or nearly defective ``A`` (``cond(V) > 1e8``) uses the
-    state recursion in the Schur basis instead.
+    state recursion in the Schur basis instead. ``eig``: ``np.linalg.eig(A)`` when the caller has it.
     """
     from sysid._kernels import modal_regressors  # numba: imported on first use
 
     n, ny, nu = A.shape[0], C.shape[0], us[0].shape[1]
-    lam, V = np.linalg.eig(A)
+    lam, V = eig if eig is not None else np.linalg.eig(A)
     lam, V = lam.astype(complex), V.astype(complex)  # eig returns real arrays when all poles are real
     if n == 0 or np.linalg.cond(V) > 1e8:
         return _bd_schur(A, C, us, ys, feedthrough)
@@ -433,10 +445,13 @@ def _bd_simulation(
     for e, (u, y) in enumerate(zip(us, ys, strict=True)):
         N = u.shape[0]
         # free responses l_k^t until they are below 1e-18 of their start
-        r = np.abs(lm)
-        with np.errstate(divide="ignore"):
-            L = np.where(r >= 1.0, N, np.ceil(np.log(1e-18) / np.log(np.where(r > 0, r, 0.5))) + 1)
-        L = int(min(N, np.max(np.where(r == 0, 1, L))))
+        L = 1
+        for rk in np.abs(lm).tolist():
+            if rk >= 1.0:
+                L = N
+            elif rk > 0.0:
+                L = max(L, math.ceil(math.log(1e-18) / math.log(rk)) + 1)
+        L = min(N, L)
         uc = np.ascontiguousarray(u, dtype=np.float64)
         w = np.zeros((lm.size, nu), dtype=complex)  # filter states w_k(t) = l_k w_k(t-1) + u(t-1)
         q = np.ones(lm.size, dtype=complex)  # the powers l_k^t
@@ -461,6 +476,7 @@ def _bd_simulation(
     R = acc.R
     theta = _lti._tri_lstsq(R[:p, :p], R[:p, p])
     yfits = [None if r is None else (r @ theta).reshape(ny, -1).T for r in kept]
+    conj = {k: _conjugate(lam, k) for i, k in enumerate(modes) if pair[i]}
     # back to B = V Bt, with Bt[k] = a + ib and Bt[conj k] = a - ib
     Bt = np.zeros((n, nu), dtype=complex)
     c = 0
@@ -468,7 +484,7 @@ def _bd_simulation(
         if pair[i]:
             v = theta[c : c + nu] + 1j * theta[c + nu : c + 2 * nu]
             Bt[k] = v
-            Bt[_conjugate(lam, k)] = np.conj(v)
+            Bt[conj[k]] = np.conj(v)
             c += 2 * nu
         else:
             Bt[k] = theta[c : c + nu]
@@ -484,7 +500,7 @@ def _bd_simulation(
         for i, k in enumerate(modes):
             if pair[i]:
                 xt[k] = th[c] + 1j * th[c + 1]
-                xt[_conjugate(lam, k)] = th[c] - 1j * th[c + 1]
+                xt[conj[k]] = th[c] - 1j * th[c + 1]
                 c += 2
             else:
                 xt[k] = th[c]
