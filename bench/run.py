@@ -52,17 +52,18 @@ class Row:
 def best_time(fn: Callable[[], Any], *, repeat: int = 5, min_time: float = 0.2) -> float:
     """Best wall time [s] of ``fn()`` over ``repeat`` rounds (each round loops to at least ``min_time``)."""
     fn()  # warm-up (imports, JIT compilation, caches)
-    best = float("inf")
-    for _ in range(repeat):
-        n, t0 = 0, time.perf_counter()
-        while True:
-            fn()
-            n += 1
-            el = time.perf_counter() - t0
-            if el >= min_time:
-                break
-        best = min(best, el / n)
-    return best
+    return min(_mean_time(fn, min_time) for _ in range(repeat))
+
+
+def _mean_time(fn: Callable[[], Any], min_time: float) -> float:
+    """Mean wall time [s] of ``fn()`` called in a loop for at least ``min_time`` seconds."""
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        el = time.perf_counter() - t0
+        if el >= min_time:
+            return el / n
 
 
 def paired_times(
@@ -76,17 +77,7 @@ def paired_times(
     """
     fn()
     base()
-
-    def mean_time(f: Callable[[], Any]) -> float:
-        n, t0 = 0, time.perf_counter()
-        while True:
-            f()
-            n += 1
-            el = time.perf_counter() - t0
-            if el >= min_time:
-                return el / n
-
-    pairs = [(mean_time(fn), mean_time(base)) for _ in range(rounds)]
+    pairs = [(_mean_time(fn, min_time), _mean_time(base, min_time)) for _ in range(rounds)]
     ratios = sorted(a / b for a, b in pairs)
     return min(a for a, _ in pairs), min(b for _, b in pairs), ratios[len(ratios) // 2]
 
