@@ -85,7 +85,7 @@ def scaled_inverse(M, cs, out):  # pragma: no cover - compiled
     ``cs`` (n,) are the columns' units (the unknowns' typical scales) and ``R`` the rows' largest
     entries after that scaling, so that units (pressures in Pa beside positions in m) do not
     decide the condition number. ``cond = |Ms|_1 |Ms^-1|_1``; ``inf`` (and ``out`` undefined)
-    when ``M`` is singular or has a zero row. ``M^-1 = diag(cs) Ms^-1 R^-1``.
+    when ``M`` is singular, has a zero row or a non-finite entry. ``M^-1 = diag(cs) Ms^-1 R^-1``.
     """
     n = M.shape[0]
     Ms = np.empty((n, n))
@@ -95,8 +95,10 @@ def scaled_inverse(M, cs, out):  # pragma: no cover - compiled
         m = 0.0
         for j in range(n):
             Ms[i, j] = M[i, j] * cs[j]
+            if not np.isfinite(Ms[i, j]):  # max() would pass a NaN over
+                return np.inf
             m = max(m, abs(Ms[i, j]))
-        if m == 0.0 or not np.isfinite(m):
+        if m == 0.0:
             return np.inf
         r[i] = m
         for j in range(n):
@@ -177,8 +179,9 @@ def is_hurwitz(M):  # pragma: no cover - compiled
     ``p_k(s) = (s - h_kk) p_(k-1)(s) - sum_(i<k) h_ik (h_(i+1,i) ... h_(k,k-1)) p_(i-1)(s)``
     (Wilkinson, *The Algebraic Eigenvalue Problem*, 1965, sec. 6.57), and the test is Routh's: all
     entries of the first column of the Routh array positive (Gantmacher, *The Theory of Matrices*,
-    vol. 2, ch. XV). A zero entry (an eigenvalue on the imaginary axis, to rounding) is not
-    Hurwitz.
+    vol. 2, ch. XV). A zero entry is not Hurwitz; an eigenvalue on or within rounding of the
+    imaginary axis can fall either way, as it can with computed eigenvalues. A non-finite entry is
+    not Hurwitz.
     """
     n = M.shape[0]
     if n == 0:
@@ -186,9 +189,9 @@ def is_hurwitz(M):  # pragma: no cover - compiled
     m = 0.0
     for i in range(n):
         for j in range(n):
+            if not np.isfinite(M[i, j]):
+                return False
             m = max(m, abs(M[i, j]))
-    if not np.isfinite(m):
-        return False
     if m == 0.0:
         return False
     if n == 1:

@@ -38,10 +38,14 @@ def test_scaled_inverse_and_condition_number(n):
     assert cond == pytest.approx(np.linalg.cond(Ms, 1), rel=1e-8)
 
 
-def test_scaled_inverse_of_singular_and_zero_row_matrices_is_infinite():
+def test_scaled_inverse_of_singular_zero_row_and_non_finite_matrices_is_infinite():
     out = np.empty((2, 2))
     assert scaled_inverse(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2), out) == np.inf
     assert scaled_inverse(np.array([[1.0, 2.0], [0.0, 0.0]]), np.ones(2), out) == np.inf
+    for bad in (np.nan, np.inf):
+        M = np.eye(3)
+        M[1, 2] = bad
+        assert scaled_inverse(M, np.ones(3), np.empty((3, 3))) == np.inf
 
 
 def test_hurwitz_test_agrees_with_eigenvalues_on_random_matrices():
@@ -80,4 +84,7 @@ def test_hurwitz_test_edge_cases():
     assert not is_hurwitz(np.zeros((3, 3)))  # all eigenvalues at 0
     assert not is_hurwitz(np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))  # +/- j
     assert not is_hurwitz(np.full((3, 3), np.nan))
+    M = -np.eye(3)
+    M[0, 2] = np.nan
+    assert not is_hurwitz(M)
     assert is_hurwitz(np.diag([-1.0, -2.0, -3.0, -4.0]))
