@@ -85,6 +85,7 @@ References
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -180,8 +181,9 @@ class _Spec:
     def arrays(self) -> tuple[IArray, IArray, Array, IArray, Array, Array, Array]:
         return self.S, self.Z, self.Cf, self.rk, self.rg, self.xscale, self.uscale
 
-    @property
+    @functools.cached_property
     def has_rate(self) -> bool:
+        """Whether any row is a rate coordinate (asked at every residual: computed once)."""
         return bool(np.any(self.rk >= 0))
 
 
