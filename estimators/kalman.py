@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 from estimators.consistency import ConsistencyTest, from_statistic, nees_test, warn_if_inconsistent
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
-from sysid.models import IdentifiedModel, state_scaling
+from sysid.models import IdentifiedModel, scale_states, state_scaling
 
 __all__ = [
     "LinearGaussianModel",
@@ -1350,10 +1350,9 @@ def steady_state(model: LinearGaussianModel | IdentifiedModel) -> SteadyState:
     # in mixed units (Pa beside m) otherwise leave the solution's small-unit block at rounding
     # level, and the residual test below refused the swashplate pump's linearisation
     tb = state_scaling(At)
+    Ab, _, Cb = scale_states(tb, At, np.zeros((m.nx, 0)), C)
     try:
-        Pb = scipy.linalg.solve_discrete_are(
-            (At * (tb[None, :] / tb[:, None])).T, (C * tb[None, :]).T, Qd / np.outer(tb, tb), R
-        )
+        Pb = scipy.linalg.solve_discrete_are(Ab.T, Cb.T, Qd / np.outer(tb, tb), R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise SolverError(
             f"the steady-state Riccati equation has no stabilising solution ({exc}); {hint}"

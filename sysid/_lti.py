@@ -57,12 +57,13 @@ from sysid.errors import (
     OptionError,
     StabilityWarning,
 )
-from sysid.models import state_scaling
+from sysid.models import scale_states, state_scaling
 
 __all__ = [
     "Recursion",
     "simulate",
     "predict",
+    "prediction_error_sum",
     "estimate_x0",
     "output_weights",
     "QRAccumulator",
@@ -94,7 +95,7 @@ class Recursion:
     Notes
     -----
     Built once per matrix and reused for every forcing. :meth:`trajectory` (one forcing, with
-    its outputs) runs the compiled recursion :func:`sysid._kernels.state_run` on the diagonally
+    its outputs) runs the compiled recursion :func:`sysid._kernels.state_recursion` on the diagonally
     balanced ``F``. :meth:`run` and :meth:`run_schur` (a batch of forcings: a Jacobian's columns,
     the columns of a free-response matrix) work in a balanced real Schur basis ``F = Z T Z^-1``
     (``Z`` orthogonal up to a diagonal scaling, and, per 2x2 block, a 2x2 eigenproblem), at one
@@ -471,6 +472,29 @@ def _x0_from_free(phi: NDArray[np.float64], e: NDArray[np.float64], w: NDArray[n
     return _tri_lstsq(R[:n, :n], R[:n, n])
 
 
+def prediction_error_sum(
+    A: NDArray[np.float64],
+    B: NDArray[np.float64],
+    C: NDArray[np.float64],
+    D: NDArray[np.float64],
+    K: NDArray[np.float64],
+    us: Sequence[NDArray[np.float64]],
+    ys: Sequence[NDArray[np.float64]],
+    kstep: int | None = 1,
+) -> NDArray[np.float64]:
+    """``sum_e sum_t e(t) e(t)^T`` over the records of the k-step prediction errors
+    ``e = y - yhat(t | t-k)``, each record predicted from its least-squares initial state
+    (:func:`estimate_x0`), shape (ny, ny): divided by the number of samples, the model's
+    prediction-error covariance (Ljung 1999, sec. 7.2, eq. 7.13)."""
+    ny = C.shape[0]
+    E2 = np.zeros((ny, ny))
+    for u, y in zip(us, ys, strict=True):
+        x0 = estimate_x0(A, B, C, D, K, u, y, kstep)
+        e = y - predict(A, B, C, D, K, u, y, kstep, x0)
+        E2 += e.T @ e
+    return E2
+
+
 def estimate_x0(
     A: NDArray[np.float64],
     B: NDArray[np.float64],
@@ -719,31 +743,31 @@ def kalman_gain(
             K = np.zeros((n, ny))
         return K, R
     Ri = np.linalg.inv(R)
-    Qbar = Q - S @ Ri @ S.T
-    # the projection onto the semidefinite cone in the metric of the states' own spreads
-    # (Qbar_ij / (q_i q_j), q = sqrt(diag Qbar)): in raw units the eigenvalues of a state in small
-    # units are rounding against those of a state in large ones, and clipping them removed the
-    # noise of the small-unit states (a servo linearisation: all of the position's)
-    qs = np.sqrt(np.maximum(np.diag(Qbar), 0.0))
-    qs = np.where(qs > 0.0, qs, 1.0)
-    qw, qV = np.linalg.eigh(0.5 * (Qbar + Qbar.T) / np.outer(qs, qs))
-    Qbar = ((qV * np.clip(qw, 0.0, None)) @ qV.T) * np.outer(qs, qs)
+    # solved with the states balanced (x = diag(s) xb, exact; :func:`sysid.models.state_scaling`):
+    # in raw units the eigenvalues of a state in small units are rounding against those of a state
+    # in large ones, and the semidefinite projection below removed the noise of the small-unit
+    # states (a servo linearisation: all of the position's). K = diag(s) Kb; Lambda is unchanged.
+    sb = state_scaling(A)
+    Ab, Sb, Cb = scale_states(sb, A, S, C)
+    Qbar = (Q - S @ Ri @ S.T) / np.outer(sb, sb)
+    qw, qV = np.linalg.eigh(0.5 * (Qbar + Qbar.T))
+    Qbar = (qV * np.clip(qw, 0.0, None)) @ qV.T  # the nearest semidefinite matrix (Higham 1988)
     # P = Abar P Abar^T - Abar P C^T (C P C^T + R)^-1 C P Abar^T + Qbar, Abar = A - S R^-1 C: the
     # doubling algorithm first (quadratic convergence, small dense products), scipy's Schur
     # method when it does not converge
-    Abar = A - S @ Ri @ C
+    Abar = Ab - Sb @ Ri @ Cb
     for solver in ("doubling", "schur"):
         try:
             if solver == "doubling":
-                P = _dare_doubling(Abar.T, C.T, Qbar, R)
+                P = _dare_doubling(Abar.T, Cb.T, Qbar, R)
                 if P is None:
                     continue
             else:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
-                    P = scipy.linalg.solve_discrete_are(Abar.T, C.T, Qbar, R)
-            Lam = C @ P @ C.T + R
-            K = (A @ P @ C.T + S) @ np.linalg.inv(Lam)
+                    P = scipy.linalg.solve_discrete_are(Abar.T, Cb.T, Qbar, R)
+            Lam = Cb @ P @ Cb.T + R
+            K = sb[:, None] * ((Ab @ P @ Cb.T + Sb) @ np.linalg.inv(Lam))
             if np.all(np.isfinite(K)) and spectral_radius(A - K @ C) < 1.0:
                 return K, 0.5 * (Lam + Lam.T)
         except (np.linalg.LinAlgError, ValueError):
