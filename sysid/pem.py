@@ -415,12 +415,7 @@ def pem(
     D1 = D1 * sy[:, None] / su
     K1 = K1 / sy
     # innovations covariance of the criterion's errors
-    E2 = np.zeros((ny, ny))
-    for u, y in zip(prep.u, prep.y, strict=True):
-        x0 = _lti.estimate_x0(A1, B1, C1, D1, K1, u, y, kstep)
-        e = y - _lti.predict(A1, B1, C1, D1, K1, u, y, kstep, x0)
-        E2 += e.T @ e
-    lam = E2 / sum(prep.lengths)
+    lam = _lti.prediction_error_sum(A1, B1, C1, D1, K1, prep.u, prep.y, kstep) / sum(prep.lengths)
     info = {
         "focus": focus,
         "status": status,

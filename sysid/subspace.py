@@ -216,10 +216,12 @@ class _Factor:
         return self.R[:, o + lo * self.ny : o + hi * self.ny]
 
 
-def _logdet(E2: NDArray[np.float64], floor: NDArray[np.float64]) -> float:
-    """``ln det(E2 + diag(floor))`` of a covariance matrix."""
-    sign, ld = np.linalg.slogdet(0.5 * (E2 + E2.T) + np.diag(floor))
-    return float(ld) if sign > 0 else -np.inf
+def _logdet(E2: NDArray[np.float64], floor: NDArray[np.float64]) -> Any:
+    """``ln det(E2 + diag(floor))`` of a covariance matrix, or of each of a stack (k, ny, ny);
+    ``-inf`` where the determinant is not positive."""
+    sign, ld = np.linalg.slogdet(0.5 * (E2 + np.swapaxes(E2, -1, -2)) + np.diag(floor))
+    out = np.where(sign > 0, ld, -np.inf)
+    return float(out) if out.ndim == 0 else out
 
 
 def _arx_aic_lag(F: _Factor, kmin: int, kmax: int, feedthrough: bool) -> int:
@@ -243,9 +245,7 @@ def _arx_aic_lag(F: _Factor, kmin: int, kmax: int, feedthrough: bool) -> int:
         E = Rl[r0:, k * (nu + ny) + nu : (k + 1) * (nu + ny)]
         E2[i] = E.T @ E / J
         d[i] = r0 * ny
-    E2 = 0.5 * (E2 + E2.transpose(0, 2, 1)) + LAMBDA_FLOOR * np.eye(ny)  # scaled data: unit variances
-    sign, ld = np.linalg.slogdet(E2)
-    aic = J * np.where(sign > 0, ld, -np.inf) + 2 * d  # Akaike's criterion (Ljung 1999, ch. 16)
+    aic = J * _logdet(E2, np.full(ny, LAMBDA_FLOOR)) + 2 * d  # Akaike's criterion (Ljung 1999, ch. 16); unit variances
     return kmin + int(np.argmin(aic))
 
 
@@ -315,14 +315,18 @@ class _Core:
         # step 4: shift invariance of the extended observability matrix (VODM ch. 4)
         C = Gam[:ny].copy()
         A = lsq(Gam[:-ny], Gam[ny:], rcond=1e-14)
-        if stable and _lti.spectral_radius(A) >= 1.0:
-            A_m = _mirror_unstable(A)
-            # Maciejowski (1995): Gamma A = [Gamma_down; 0] has a stable solution
-            A = A_m if A_m is not None else lsq(Gam, np.vstack([Gam[ny:], np.zeros((ny, n))]), rcond=1e-14)
+        eig = np.linalg.eig(A)  # the stability test, the mirroring and the B/x0 regression share it
+        if stable and A.size and np.max(np.abs(eig[0])) >= 1.0:
+            mirrored = _mirror_unstable(eig)
+            if mirrored is not None:
+                A, eig = mirrored
+            else:
+                # Maciejowski (1995): Gamma A = [Gamma_down; 0] has a stable solution
+                A = lsq(Gam, np.vstack([Gam[ny:], np.zeros((ny, n))]), rcond=1e-14)
+                eig = np.linalg.eig(A)
         # step 5: B, D (and, by the simulation regression, the initial states of the records and
         # their fitted outputs)
         sim = None
-        eig = np.linalg.eig(A)
         if A.size == 0 or np.max(np.abs(eig[0])) < 1.0:
             B, D, sim = _bd_simulation(A, C, *self.records, self.feedthrough, eig=eig)
         else:
@@ -369,19 +373,21 @@ class _Core:
 MIRROR_RADIUS = 1.0 - 1e-6
 
 
-def _mirror_unstable(A: NDArray[np.float64]) -> NDArray[np.float64] | None:
-    """``A`` with its eigenvalues outside the unit circle mirrored, ``z -> z / |z|^2``, radius at
-    most :data:`MIRROR_RADIUS` (module docstring, step 4); ``None`` when the eigenvector basis is
-    too ill-conditioned (``cond(V) > 1e8``) for the result to be accurate."""
-    lam, V = np.linalg.eig(A)
-    lam, V = lam.astype(complex), V.astype(complex)
+def _mirror_unstable(
+    eig: tuple[NDArray[Any], NDArray[Any]],
+) -> tuple[NDArray[np.float64], tuple[NDArray[Any], NDArray[Any]]] | None:
+    """From ``np.linalg.eig(A)``: ``A`` with its eigenvalues outside the unit circle mirrored,
+    ``z -> z / |z|^2``, radius at most :data:`MIRROR_RADIUS` (module docstring, step 4), and its
+    eigendecomposition; ``None`` when the eigenvector basis is too ill-conditioned
+    (``cond(V) > 1e8``) for the result to be accurate."""
+    lam, V = eig[0].astype(complex), eig[1].astype(complex)
     if np.linalg.cond(V) > 1e8:
         return None
     r = np.abs(lam)
     out = r >= 1.0
     lam[out] = lam[out] / r[out] * np.minimum(1.0 / r[out], MIRROR_RADIUS)
     # conjugate pairs are mirrored alike, so the product is real up to rounding
-    return (V @ np.diag(lam) @ np.linalg.inv(V)).real
+    return (V @ np.diag(lam) @ np.linalg.inv(V)).real, (lam, V)
 
 
 def _bd_simulation(
@@ -477,35 +483,27 @@ def _bd_simulation(
     theta = _lti._tri_lstsq(R[:p, :p], R[:p, p])
     yfits = [None if r is None else (r @ theta).reshape(ny, -1).T for r in kept]
     conj = {k: _conjugate(lam, k) for i, k in enumerate(modes) if pair[i]}
-    # back to B = V Bt, with Bt[k] = a + ib and Bt[conj k] = a - ib
-    Bt = np.zeros((n, nu), dtype=complex)
-    c = 0
-    for i, k in enumerate(modes):
-        if pair[i]:
-            v = theta[c : c + nu] + 1j * theta[c + nu : c + 2 * nu]
-            Bt[k] = v
-            Bt[conj[k]] = np.conj(v)
-            c += 2 * nu
-        else:
-            Bt[k] = theta[c : c + nu]
-            c += nu
-    B = (V @ Bt).real
-    D = theta[n * nu : n * nu + nd].reshape(ny, nu) if feedthrough else np.zeros((ny, nu))
-    # initial states: the x0 parameters of record e in the same modal form
-    x0s = []
-    for e in range(ne):
-        th = theta[n * nu + nd + e * n : n * nu + nd + (e + 1) * n]
-        xt = np.zeros(n, dtype=complex)
+
+    def physical(th: NDArray[np.float64], width: int) -> NDArray[np.float64]:
+        """``V Pt`` (n, width) from the modal parameters ``th``: a real mode's row, or for a pair
+        ``a + ib`` at the mode and ``a - ib`` at its conjugate."""
+        Pt = np.zeros((n, width), dtype=complex)
         c = 0
         for i, k in enumerate(modes):
             if pair[i]:
-                xt[k] = th[c] + 1j * th[c + 1]
-                xt[conj[k]] = th[c] - 1j * th[c + 1]
-                c += 2
+                Pt[k] = th[c : c + width] + 1j * th[c + width : c + 2 * width]
+                Pt[conj[k]] = np.conj(Pt[k])
+                c += 2 * width
             else:
-                xt[k] = th[c]
-                c += 1
-        x0s.append((V @ xt).real)
+                Pt[k] = th[c : c + width]
+                c += width
+        return (V @ Pt).real
+
+    B = physical(theta[: n * nu], nu)
+    D = theta[n * nu : n * nu + nd].reshape(ny, nu) if feedthrough else np.zeros((ny, nu))
+    # initial states: the x0 parameters of record e in the same modal form
+    o = n * nu + nd
+    x0s = [physical(theta[o + e * n : o + (e + 1) * n], 1)[:, 0] for e in range(ne)]
     return B, D, (x0s, yfits)
 
 
@@ -642,7 +640,10 @@ def _run(
     feedthrough: bool,
     stable: bool,
     offset: Offset,
-) -> tuple[Prepared, tuple[NDArray[np.float64], ...], OrderSelection | None, dict[str, Any]]:
+) -> tuple[Prepared, tuple[Any, ...], OrderSelection | None, dict[str, Any], NDArray[np.float64] | None]:
+    """The subspace algorithm on the data: ``(prep, model matrices, order selection, info, E2)``;
+    ``E2`` is the chosen model's sum of squared one-step prediction errors when the order
+    selection computed it (``None`` for a fixed order)."""
     if weighting not in WEIGHTINGS:
         raise OptionError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
     if criterion not in CRITERIA:
@@ -701,22 +702,19 @@ def _run(
 
     info = {"horizon": [p, f], "window": s, "hankel_rows": J, "weighting": weighting}
     if fixed is not None:
-        return prep, unscale(core.model(fixed, stable)), None, info
+        return prep, unscale(core.model(fixed, stable)), None, info, None
     cand = [n for n in cand if n <= (f - 1) * ny]
     if not cand:
         raise IdentificationError(f"no candidate order fits the horizons (p={p}, f={f}); give smaller orders")
     N_tot = sum(prep.lengths)
     floor = LAMBDA_FLOOR * prep.y_rms**2
-    aic, bic, vfit, models = [], [], [], []
+    aic, bic, vfit, models, E2s = [], [], [], [], []
     for n in cand:
         mats = unscale(core.model(n, stable))
         models.append(mats)
         A, B, C, D, K, _, _ = mats
-        E2 = np.zeros((ny, ny))
-        for u, y in zip(prep.u, prep.y, strict=True):
-            x0 = _lti.estimate_x0(A, B, C, D, K, u, y, 1)
-            e = y - _lti.predict(A, B, C, D, K, u, y, 1, x0)
-            E2 += e.T @ e
+        E2 = _lti.prediction_error_sum(A, B, C, D, K, prep.u, prep.y)
+        E2s.append(E2)
         ld = _logdet(E2 / N_tot, floor) if np.all(np.isfinite(E2)) else np.inf
         d = n * (nu + 2 * ny) + (ny * nu if feedthrough else 0)
         aic.append(N_tot * ld + 2 * d)  # Akaike's criterion (Ljung 1999, ch. 16)
@@ -751,7 +749,7 @@ def _run(
         horizon=(p, f),
         weighting=weighting,
     )
-    return prep, models[cand.index(chosen)], sel, info
+    return prep, models[cand.index(chosen)], sel, info, E2s[cand.index(chosen)]
 
 
 def select_order(
@@ -783,7 +781,7 @@ def select_order(
     -------
     OrderSelection
     """
-    _, _, sel, _ = _run(
+    _, _, sel, _, _ = _run(
         data,
         "auto",
         weighting=weighting,
@@ -874,7 +872,7 @@ def n4sid(
     >>> round(float(m.poles[0].real), 6)
     0.9
     """
-    prep, mats, sel, info = _run(
+    prep, mats, sel, info, E2 = _run(
         data,
         order,
         weighting=weighting,
@@ -887,7 +885,7 @@ def n4sid(
         offset=offset,
     )
     A, B, C, D, K, Lam, sim = mats
-    Lam = _prediction_error_covariance(A, B, C, D, K, prep, Lam)
+    Lam = _prediction_error_covariance(A, B, C, D, K, prep, Lam, E2)
     extra: dict[str, Any] = {"subspace": info}
     if sel is not None:
         extra["order_selection"] = sel.to_dict()
@@ -925,31 +923,28 @@ def _prediction_error_covariance(
     K: NDArray[np.float64],
     prep: Prepared,
     fallback: NDArray[np.float64],
+    E2: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """The innovations covariance as the covariance of the model's one-step prediction errors on
     the estimation records (MATLAB's ``NoiseVariance`` of an estimated model; Ljung 1999, sec. 7.2,
-    eq. 7.13).
+    eq. 7.13), each record from its estimated initial state (:func:`sysid._lti.prediction_error_sum`;
+    ``E2``: that sum when the order selection has it).
 
     The subspace residuals' covariance (step 6) is the innovations covariance of the *system*;
     the model's own predictor, with its finite-data ``A, B, C, D, K``, makes errors of a different
     size, and a Kalman filter built from the model (the identification-to-estimator hand-off) is
-    consistent on data like the estimation records only with the latter. The predictor starts at
-    zero and its transient (until ``rho(A - K C)^k < 1e-3``, at most a quarter of a record) is left
-    out. Falls back to ``fallback`` when the predictor is unstable.
+    consistent on data like the estimation records only with the latter. Falls back to
+    ``fallback`` when the predictor is unstable.
     """
     F = A - K @ C
-    rho = _lti.spectral_radius(F) if F.size else 0.0
-    if rho >= 1.0:
+    if F.size and _lti.spectral_radius(F) >= 1.0:
         return fallback
-    errs = []
-    for u, y in zip(prep.u, prep.y, strict=True):
-        skip = 0 if rho == 0.0 else int(min(np.ceil(np.log(1e-3) / np.log(rho)), y.shape[0] // 4))
-        e = y - _lti.predict(A, B, C, D, K, u, y, 1)
-        errs.append(e[skip:])
-    E = np.vstack(errs)
-    if E.shape[0] <= E.shape[1] or not np.all(np.isfinite(E)):
+    if E2 is None:
+        E2 = _lti.prediction_error_sum(A, B, C, D, K, prep.u, prep.y)
+    N = sum(prep.lengths)
+    if N <= E2.shape[0] or not np.all(np.isfinite(E2)):
         return fallback
-    return E.T @ E / E.shape[0]
+    return E2 / N
 
 
 def _with_weighting(weighting: Weighting, doc: str):
