@@ -323,19 +323,21 @@ def _real_rows() -> list[Row]:
 
 def bench_plants(quick: bool) -> list[Row]:
     from plants import get_plant
+    from plants.rig import excited_inputs
     from plants.standard import standard_experiment
     from sysid import recipes
     from sysid.data import select
+    from sysid.pipeline.identify import VALIDATION
 
     rows = []
     for name in recipes.RECIPES:
         plant = get_plant(name)
-        ins = [n for n in plant.input_names if plant.rig_defaults.amplitude.get(n, 0.0) > 0]
+        ins = excited_inputs(plant, plant.rig_defaults.amplitude)
         t0 = time.perf_counter()
-        recs = {r: standard_experiment(plant, r, quick=quick) for r in ("prbs", "multisine", "steps")}
+        recs = {r: standard_experiment(plant, r, quick=quick) for r in ("prbs", *VALIDATION)}
         t_gen = time.perf_counter() - t0
         est = select(recs["prbs"], inputs=ins, states=[])
-        val = [select(recs[r], inputs=ins, states=[]) for r in ("multisine", "steps")]
+        val = [select(recs[r], inputs=ins, states=[]) for r in VALIDATION]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             t0 = time.perf_counter()

@@ -38,6 +38,7 @@ __all__ = [
     "Excitation",
     "RigDefaults",
     "excitation_signal",
+    "excited_inputs",
     "check_sampling",
     "output_bandwidth",
     "run_experiment",
@@ -259,6 +260,13 @@ class RigDefaults:
         return float(self.clock)
 
 
+def excited_inputs(plant: Plant, amplitude: Mapping[str, float]) -> list[str]:
+    """The inputs of ``plant`` with a positive amplitude in ``amplitude``, in the plant's order
+    (for a plant's ``rig_defaults.amplitude``: the channels its standard records excite, and so
+    the ones a model identified from them can have)."""
+    return [n for n in plant.input_names if amplitude.get(n, 0.0) > 0]
+
+
 def excitation_signal(plant: Plant, exc: Excitation, u0: ArrayLike | None = None) -> Array:
     """The absolute input record ``(N, nu)`` for ``exc`` about ``u0`` (default the nominal input).
 
@@ -273,7 +281,7 @@ def excitation_signal(plant: Plant, exc: Excitation, u0: ArrayLike | None = None
     unknown = set(exc.amplitude) - set(plant.input_names)
     if unknown:
         raise OptionError(f"amplitude for unknown input(s) {sorted(unknown)}; {plant.name} inputs: {plant.input_names}")
-    excited = [n for n in plant.input_names if exc.amplitude.get(n, 0.0) > 0]
+    excited = excited_inputs(plant, exc.amplitude)
     if not excited:
         raise OptionError(
             f"no input of {plant.name} is excited; give a positive amplitude for one of {plant.input_names}"

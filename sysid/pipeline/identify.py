@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from plants import rig
 from sysid import metrics, recipes
 from sysid.data import Experiment, select
 from sysid.errors import SysIdWarning
@@ -28,8 +29,7 @@ VALIDATION = ("multisine", "steps")
 
 def excited_inputs(ctx: PlantRun) -> list[str]:
     """The inputs with a positive rig amplitude, in the plant's order."""
-    amp = ctx.plant.rig_defaults.amplitude
-    return [n for n in ctx.plant.input_names if amp.get(n, 0.0) > 0]
+    return rig.excited_inputs(ctx.plant, ctx.plant.rig_defaults.amplitude)
 
 
 def _records(ctx: PlantRun) -> tuple[Experiment, list[Experiment]]:

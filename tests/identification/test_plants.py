@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from plants import get_plant
+from plants.rig import excited_inputs
 from plants.standard import standard_experiment
 from sysid import metrics, recipes
 from sysid.data import Experiment, select
@@ -98,7 +99,7 @@ EXPECTED = {
 def _records(name: str) -> dict[str, tuple[Experiment, Experiment]]:
     """The shipped datasets of a plant on its excited inputs: (measured, noise-free) per record."""
     plant = get_plant(name)
-    ins = [n for n in plant.input_names if plant.rig_defaults.amplitude.get(n, 0.0) > 0]
+    ins = excited_inputs(plant, plant.rig_defaults.amplitude)
     out = {}
     for rec in ("prbs", "multisine", "steps"):
         e = standard_experiment(plant, rec)
