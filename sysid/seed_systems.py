@@ -78,7 +78,7 @@ from plants.rig import Excitation, Sensor, experiment
 from sysid.arx import arx
 from sysid.data import Experiment, select
 from sysid.errors import DataError, OptionError, SolverError
-from sysid.models import IdentifiedModel, statespace
+from sysid.models import IdentifiedModel, scale_states, statespace
 from sysid.subspace import n4sid
 
 __all__ = [
@@ -168,31 +168,6 @@ def _stable_subspace(H: Array, n: int) -> Array | None:
     return 0.5 * (X + X.T)
 
 
-def _balance_system(A: Array, B: Array, C: Array, sweeps: int = 20) -> tuple[Array, Array, Array]:
-    """``(T^-1 A T, T^-1 B, C T)`` with ``T`` diagonal (powers of 2) equalising, state by state, the
-    norm of its row of ``[A, B]`` and of its column of ``[A; C]`` (the system balancing of SLICOT
-    ``TB01ID``, by Osborne's iteration without the diagonal)."""
-    A, B, C = A.copy(), B.copy(), C.copy()
-    n = A.shape[0]
-    for _ in range(sweeps):
-        changed = False
-        for i in range(n):
-            row = np.hypot(np.linalg.norm(np.delete(A[i], i)), np.linalg.norm(B[i]))
-            col = np.hypot(np.linalg.norm(np.delete(A[:, i], i)), np.linalg.norm(C[:, i]))
-            if row == 0.0 or col == 0.0:
-                continue
-            f = 2.0 ** round(0.5 * math.log2(row / col))  # x_i -> f x_i: row / f, column * f
-            if f != 1.0:
-                A[i] /= f
-                A[:, i] *= f
-                B[i] /= f
-                C[:, i] *= f
-                changed = True
-        if not changed:
-            break
-    return A, B, C
-
-
 def _hinf_riccati_pair(
     A: Array, B1: Array, B2: Array, C1: Array, C2: Array, D12: Array, D21: Array, gamma: float
 ) -> tuple[Array, Array] | None:
@@ -266,7 +241,7 @@ def hinfsyn_riccati(
     # a diagonal state scaling changes neither the problem nor the controller's input-output map,
     # but the Schur-based Riccati solutions need it: control.augw without slycot realises the
     # weights through scipy's tf2ss, with entries from 1e-5 to 1e8 (residuals of 1e2 unscaled)
-    A, B, C = _balance_system(A, B, C)
+    A, B, C = _balanced(A, B, C)
     n, m = B.shape
     p = C.shape[0]
     if not (0 < ncon < m and 0 < nmeas < p):
@@ -402,12 +377,15 @@ class MixsynWeights:
 
 
 def _balanced(A: Array, B: Array, C: Array) -> tuple[Array, Array, Array]:
-    """A diagonal similarity that balances ``[[A, B], [C, 0]]`` (numerical conditioning only)."""
-    n = A.shape[0]
-    M = np.block([[A, B], [C, np.zeros((C.shape[0], B.shape[1]))]])
+    """``(T^-1 A T, T^-1 B, C T)`` with the diagonal ``T`` (powers of 2) that balances the system
+    matrix ``[[A, B], [C, 0]]``, padded with zeros to a square (LAPACK ``dgebal``; the system
+    balancing of SLICOT ``TB01ID``): numerical conditioning only."""
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    k = max(m, p)
+    M = np.zeros((n + k, n + k))
+    M[:n, :n], M[:n, n : n + m], M[n : n + p, :n] = A, B, C
     _, (s, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
-    t = s[:n]
-    return A * t[None, :] / t[:, None], B / t[:, None], C * t[None, :]
+    return scale_states(s[:n], A, B, C)
 
 
 def mixsyn(
