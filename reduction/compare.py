@@ -142,7 +142,7 @@ def _sigma_max(A: Array, B: Array, C: Array, D: Array, w: Array) -> Array:
     return np.linalg.svd(G, compute_uv=False)[:, 0]
 
 
-def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float) -> Array:
+def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float, sd: float, rho: float) -> Array:
     """Frequencies ``w >= 0`` at which ``gamma`` is a singular value of ``G(jw)`` (sorted).
 
     They are the imaginary eigenvalues ``jw`` of the Hamiltonian matrix of ``G`` at ``gamma``
@@ -151,11 +151,10 @@ def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float)
     the equivalent extended pencil ``M - lambda N`` with ``N = diag(I, I, 0, 0)`` and
     ``M = [[A, 0, B, 0], [0, -A^T, 0, -C^T], [0, B^T, -gamma I, D^T], [C, 0, D, -gamma I]]``
     needs no inverse: ``(M - jw N) [x; y; u; v] = 0`` says ``G(jw) u = gamma v`` and
-    ``G(jw)^H v = gamma u``.
+    ``G(jw)^H v = gamma u``. ``sd`` is ``sigma_max(D)``, ``rho`` the largest pole modulus.
     """
     n = A.shape[0]
     ny, nu = D.shape
-    sd = float(np.linalg.svd(D, compute_uv=False)[0]) if D.size else 0.0
     if sd <= 0.5 * gamma:
         # gamma well away from sigma_max(D): the Hamiltonian itself ([1] eq. 3), with
         # R = D^T D - gamma^2 I and S = D D^T - gamma^2 I,
@@ -196,7 +195,6 @@ def _hamiltonian_crossings(A: Array, B: Array, C: Array, D: Array, gamma: float)
     # an eigenvalue counts as imaginary when |Re| <= 1e-6 of its modulus (floored at 1e-6 of the
     # largest pole rate): generous, because a missed crossing would stop the iteration early,
     # while a spurious one only costs an evaluation at a midpoint (see hinf_norm)
-    rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if n else 1.0
     scale = np.maximum(np.abs(lam), 1e-6 * max(rho, 1e-300))
     imag = lam[(np.abs(lam.real) <= 1e-6 * scale) & (lam.imag >= 0.0)]
     # the eigenvalues come as {l, -conj(l), conj(l), -l}: an imaginary one as the pair +-jw, of
@@ -248,17 +246,14 @@ def hinf_norm(sys: control.StateSpace, *, rtol: float = 1e-10) -> tuple[float, f
 
 
 def _hinf_continuous(A: Array, B: Array, C: Array, D: Array, rtol: float) -> tuple[float, float]:
-    if A.shape[0]:
-        # a diagonal similarity (dgebal, exact) changes no frequency response but brings the
-        # states of a physical model (Pa beside m) to comparable sizes; unbalanced, the pencil's
-        # eigenvalues near the axis are too inaccurate for the crossing test, and the iteration
-        # stops early (0.3 % below the peak on the swashplate pump's linearisation)
-        A, B, C = scale_states(state_scaling(A), A, B, C)
+    # physical models (Pa beside m) are badly scaled; every step balances what it solves: the
+    # frequency responses (_freqresp_mats), the Hamiltonian (LAPACK dgeev) and the extended pencil
     p = np.linalg.eigvals(A)
     # starting lower bound: sigma_max at 0, at the natural frequency of every pole
     # (Bruinsma-Steinbuch's initialisation, [1] sec. 3) and on a coarse logarithmic grid across
     # the pole rates, so that the first gamma is rarely close to sigma_max(D)
     r = np.abs(p)
+    rho = float(r.max()) if r.size else 1.0
     r = r[r > 0]
     grid = np.logspace(np.log10(r.min() / 10), np.log10(r.max() * 10), 64) if r.size else np.zeros(0)
     cand = np.unique(np.concatenate([[0.0], np.abs(p), grid]))
@@ -272,7 +267,7 @@ def _hinf_continuous(A: Array, B: Array, C: Array, D: Array, rtol: float) -> tup
         return 0.0, 0.0
     for _ in range(60):
         gamma = (1.0 + 2.0 * rtol) * g
-        w = _hamiltonian_crossings(A, B, C, D, gamma)
+        w = _hamiltonian_crossings(A, B, C, D, gamma, sd, rho)
         if w.size == 0:
             return g, w_peak
         # between crossings sigma_max may lie above gamma: evaluate the midpoints (and, for an odd
