@@ -296,12 +296,14 @@ def _correction(Ginv, G, Z, xscale, d):  # pragma: no cover - compiled
     return r
 
 
-@njit(cache=True)
-def _scaled_cond(M, Z, xscale):  # pragma: no cover - compiled
-    """1-norm condition number of ``M`` (nf, nf) with columns in units of the unknowns' scales and
-    rows normalised (units, pressures in Pa beside positions in m, would otherwise decide it);
-    ``inf`` when singular (:func:`reduction._linalg.scaled_inverse`)."""
-    return scaled_inverse(M, xscale[Z], np.empty(M.shape))
+def _inverse(M: Array, sp: _Spec) -> Array | None:
+    """``M^-1`` (nf, nf) when ``M`` is well conditioned with its columns in units of the unknowns'
+    scales and its rows normalised (units, pressures in Pa beside positions in m, would otherwise
+    decide it): 1-norm condition number below :data:`_MAX_COND`; else ``None``
+    (:func:`reduction._linalg.scaled_inverse`)."""
+    out = np.empty(M.shape)
+    cond = scaled_inverse(np.ascontiguousarray(M, dtype=float), np.ascontiguousarray(sp.xscale[sp.Z]), out)
+    return out if cond < _MAX_COND else None
 
 
 @njit(cache=True)
@@ -830,12 +832,13 @@ class _PySolver:
         Phi = sp.Cf[:, sp.Z].copy()
         r = np.flatnonzero(sp.rk >= 0)
         Phi[r] = sp.rg[r, None] * A[sp.rk[r]][:, sp.Z]
-        if not _scaled_cond(Phi, sp.Z, sp.xscale) < _MAX_COND:
+        Phi_inv = _inverse(Phi, sp)
+        if Phi_inv is None:
             raise PlantError(
                 f"{self.plant.name}: the fast coordinates do not determine the states they replace here "
                 "(singular d phi/dz); choose other fast coordinates"
             )
-        return np.linalg.eigvals(Gx[:, sp.Z] @ np.linalg.inv(Phi))
+        return np.linalg.eigvals(Gx[:, sp.Z] @ Phi_inv)
 
     def _refresh(self, xs: Array, z: Array, u: Array, *, check: bool = True) -> Array:
         """New Newton Jacobian and manifold tangent at ``(x_s, z, u)``; returns the residual there.
@@ -845,14 +848,13 @@ class _PySolver:
         sp = self.spec
         x = self.full(xs, z)
         Gx, Gu, A, _ = self.residual_jacobian(x, u)
-        Gz = Gx[:, sp.Z]
-        if not _scaled_cond(Gz, sp.Z, sp.xscale) < _MAX_COND:
+        Ginv = _inverse(Gx[:, sp.Z], sp)
+        if Ginv is None:
             raise _failure(self.plant, sp, _SINGULAR, xs, u)
         lam = self.boundary_layer(Gx, A)
         self.attracting = bool(np.max(lam.real) < 0.0)
         if check and not self.attracting:
             raise _failure(self.plant, sp, _REPELLING, xs, u, lam)
-        Ginv = np.linalg.inv(Gz)
         self.lin = (Ginv, -Ginv @ Gx[:, sp.S], -Ginv @ Gu, A[np.ix_(sp.S, sp.Z)])
         self.refreshes += 1
         self.jac_at = (np.array(z, dtype=float), np.array(xs, dtype=float), np.array(u, dtype=float))
@@ -1307,10 +1309,10 @@ class QSSPlant(Plant):
             # the parent's Jacobian without the slope of its friction-sign smoothing, in f and in (1)
             A = A - np.asarray(self.parent.sign_smoothing_jacobian(x, u), dtype=float)  # type: ignore[attr-defined]
         Gx, Gu = self._solver.tangent_rows(x, u, A, B, self._parent_jacobians)
-        Gz = Gx[:, sp.Z]
-        if not _scaled_cond(Gz, sp.Z, sp.xscale) < _MAX_COND:
+        Ginv = _inverse(Gx[:, sp.Z], sp)
+        if Ginv is None:
             raise _failure(self.parent, sp, _SINGULAR, xs, u)
-        KK = -np.linalg.solve(Gz, np.hstack([Gx[:, sp.S], Gu]))
+        KK = -Ginv @ np.hstack([Gx[:, sp.S], Gu])
         K, Ku = KK[:, : sp.S.size], KK[:, sp.S.size :]
         Asz, Czz = A[np.ix_(sp.S, sp.Z)], C[:, sp.Z]
         return (
