@@ -66,7 +66,7 @@ from reduction._common import (
     stable_mask,
 )
 from sysid.errors import DimensionError, OptionError, SolverError
-from sysid.models import state_scaling, statespace
+from sysid.models import scale_states, state_scaling, statespace
 
 __all__ = [
     "lyapunov_factor",
@@ -260,8 +260,7 @@ def _hsv_core(
     ``Lo^T Lc = U diag(hsv) V^T`` in the coordinates scaled by ``s`` (``x = diag(s) x_scaled``).
     """
     s = state_scaling(A)
-    Ab = A * (1.0 / s)[:, None] * s[None, :]
-    Lc, Lo = _factors(Ab, B / s[:, None], C * s[None, :], discrete)
+    Lc, Lo = _factors(*scale_states(s, A, B, C), discrete)
     # sigma_i = singular values of Lo^T Lc  [2, eq. 9]
     U, hsv, Vt = scipy.linalg.svd(Lo.T @ Lc, lapack_driver="gesvd")
     return hsv, Lc, Lo, U, Vt.T, s

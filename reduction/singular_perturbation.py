@@ -221,8 +221,8 @@ def _balanced_solve(M: Array, R: Array, what: str, max_cond: float) -> tuple[Arr
     balanced matrix (Parlett-Reinsch scaling), not the raw one, which physical units
     (pressures in Pa beside spool positions in m) can inflate by many orders of magnitude.
     """
-    _, (s, _) = scipy.linalg.matrix_balance(M, permute=False, separate=True)
-    Mb = M * (1.0 / s)[:, None] * s[None, :]  # diag(1/s) M diag(s)
+    s = state_scaling(M)
+    Mb = M * (s[None, :] / s[:, None])  # diag(1/s) M diag(s)
     with np.errstate(all="ignore"):
         cond = float(np.linalg.cond(Mb))
     if not math.isfinite(cond) or cond > max_cond:

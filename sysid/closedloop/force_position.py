@@ -89,8 +89,6 @@ def _channel(sys: control.StateSpace, input: str, output: str) -> tuple[Array, A
 def _balanced(A: Array, B: Array, C: Array) -> tuple[Array, Array, Array]:
     """``T^-1 A T, T^-1 B, C T`` with ``T`` the diagonal balancing of ``A`` (states of very different
     sizes, metres and pascals, would cost the eigenvalue solvers their accuracy)."""
-    if A.shape[0] == 0:
-        return A, B, C
     return scale_states(state_scaling(A), A, B, C)
 
 

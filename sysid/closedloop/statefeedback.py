@@ -31,6 +31,7 @@ from typing import Any, Literal
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
@@ -49,7 +50,7 @@ from sysid.closedloop.controllers import (
 )
 from sysid.data import thaw
 from sysid.errors import OptionError, SolverError
-from sysid.models import state_scaling
+from sysid.models import scale_states, state_scaling
 
 __all__ = ["bessel_poles", "place", "lqg", "two_dof"]
 
@@ -88,7 +89,7 @@ def _place(A: Array, B: Array, poles: NDArray[np.complex128], what: str) -> Arra
     and ``K = V_r K_r`` (the minimum-norm gain with ``B K = B_r K_r``).
     """
     T = state_scaling(A)
-    Ab, Bb = A * (T[None, :] / T[:, None]), B / T[:, None]
+    Ab, Bb, _ = scale_states(T, A, B, np.zeros((0, A.shape[0])))
     U, sv, Vt = np.linalg.svd(Bb, full_matrices=False)
     r = int(np.sum(sv > sv[0] * max(B.shape) * np.finfo(float).eps)) if sv.size and sv[0] > 0 else 0
     if r == 0:
@@ -128,11 +129,11 @@ def _reference_gains(dm: DesignModel) -> tuple[Array, Array]:
     M = np.block([[dm.A - np.eye(n), dm.B], [dm.C[ic], dm.D[ic]]])
     rhs = np.vstack([np.zeros((n, nr)), np.eye(nr)])
     if nu == nr:
-        # the test on M equilibrated by rows and columns (LAPACK dgeequ's scaling): raw, the
-        # units (Pa beside m) alone made cond(M) 4e18 for the servo's position loop, against 5.9
-        r = 1.0 / np.maximum(np.max(np.abs(M), axis=1), np.finfo(float).tiny)
-        c = 1.0 / np.maximum(np.max(np.abs(M * r[:, None]), axis=0), np.finfo(float).tiny)
-        if np.linalg.cond(M * r[:, None] * c[None, :]) > 1e12:
+        # the test on M equilibrated by rows and columns (LAPACK dgeequ; info > 0: a zero row or
+        # column): raw, the units (Pa beside m) alone made cond(M) 4e18 for the servo's position
+        # loop, against 5.9
+        r, c, *_, info = scipy.linalg.lapack.dgeequ(M)
+        if info != 0 or np.linalg.cond(M * r[:, None] * c[None, :]) > 1e12:
             raise OptionError(
                 "the model cannot hold the controlled outputs at a constant reference (a transmission zero at "
                 "z = 1, or a static gain of zero); use feedforward=False"
@@ -571,9 +572,10 @@ def lqg(
         noise = "default"
     # the filter in balanced coordinates x = T xb too: K = T Kb, L = T Lb
     Tk = state_scaling(dm.A)
+    Ab, Bb, Cb = scale_states(Tk, dm.A, dm.B, dm.C)
     lg = LinearGaussianModel(
-        A=dm.A * (Tk[None, :] / Tk[:, None]), B=dm.B / Tk[:, None], C=dm.C * Tk[None, :], D=dm.D,
-        Q=Wm / np.outer(Tk, Tk), R=Vm, S_cross=None if Sm is None else Sm / Tk[:, None], dt=dm.dt,
+        A=Ab, B=Bb, C=Cb, D=dm.D, Q=Wm / np.outer(Tk, Tk), R=Vm,
+        S_cross=None if Sm is None else Sm / Tk[:, None], dt=dm.dt,
     )  # fmt: skip
     ss = steady_state(lg)
     K = Tk[:, None] * np.asarray(ss.K)
