@@ -87,7 +87,8 @@ def test_tuning_at_one_pressure_overshoots_at_another(pump, identified, levels):
                            sensors=sens) for k in (0, 1))  # fmt: skip
     # measured 1.98 % at 3.5 MPa against 0.12 % at the 7 MPa it was tuned at (model identified on the
     # rig's +/-6 V record; 10.3 % against 0.19 % on PLANTS.md's +/-2 V record): the low-pressure step
-    # leaves the no-overshoot band by a factor 4 and overshoots more than ten times the nominal one
+    # leaves the 0.5 % no-overshoot band (by a factor 3.96) and overshoots more than ten times the
+    # nominal one (16x)
     assert low.overshoot > 3 * NO_OVERSHOOT and low.overshoot > 10 * mid.overshoot
 
 

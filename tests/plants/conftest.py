@@ -1,4 +1,5 @@
-"""Fixtures of the plant tests: a toy compiled plant for testing the Plant machinery.
+"""Fixtures of the plant tests: a toy compiled plant for testing the Plant machinery, and the
+finite zeros of a SISO model.
 
 The toy is a mass on a nonlinear spring with Coulomb friction:
 
@@ -15,6 +16,14 @@ from numba import njit
 
 from plants._integrate import RHS_SIG
 from plants.base import Channel, CompiledPlant, Parameters, param
+from sysid.closedloop.force_position import transmission_zeros
+
+
+@pytest.fixture(scope="session")
+def siso_zeros():
+    """Finite zeros of a SISO model's channel, from its zero dynamics (:func:`transmission_zeros`;
+    control.zeros without slycot finds spurious ones)."""
+    return lambda siso: transmission_zeros(siso, siso.input_labels[0], siso.output_labels[0])
 
 
 @dataclass(frozen=True)

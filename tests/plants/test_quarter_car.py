@@ -12,13 +12,7 @@ from plants.base import Integrator
 from plants.quarter_car import QuarterCar, QuarterCarParams, road_height, skyhook_reference
 from plants.rig import Excitation, excitation_signal, experiment, run_experiment
 from plants.servo_cylinder import ServoCylinder
-from sysid.closedloop.force_position import transmission_zeros
 from sysid.errors import OptionError, PlantError
-
-
-def _zeros(siso):
-    """Finite zeros of a SISO model (Rosenbrock pencil; control.zeros without slycot finds spurious ones)."""
-    return transmission_zeros(siso, siso.input_labels[0], siso.output_labels[0])
 
 DT = 1e-3
 
@@ -97,10 +91,10 @@ def test_poles_match_plants_md(car, op):
         assert poles[np.abs(poles - e).argmin()].real == pytest.approx(e.real, rel=0.01)
 
 
-def test_force_zeros_are_the_passive_car_poles(car, op):
+def test_force_zeros_are_the_passive_car_poles(car, op, siso_zeros):
     p = car.params
     sys = _scaled(car.linearize(op), car)
-    zF = _zeros(sys[4, 0])
+    zF = siso_zeros(sys[4, 0])
     _near(zF, [-1.47 + 7.20j, -1.47 - 7.20j, -9.58 + 58.03j, -9.58 - 58.03j])
     passive = np.array([
         [0, 1, 0, 0],
@@ -112,9 +106,9 @@ def test_force_zeros_are_the_passive_car_poles(car, op):
     assert zF.size == 4
 
 
-def test_deflection_zeros_are_the_rigid_car_on_its_tyre(car, op):
+def test_deflection_zeros_are_the_rigid_car_on_its_tyre(car, op, siso_zeros):
     p = car.params
-    zd = _zeros(_scaled(car.linearize(op), car)[0, 0])
+    zd = siso_zeros(_scaled(car.linearize(op), car)[0, 0])
     _near(zd, [-0.143 + 23.33j, -0.143 - 23.33j])
     # d = 0 leaves both masses moving together on the tyre: (ms + mu) s^2 + bt s + kt
     _near(zd, np.roots([p.ms + p.mu, p.bt, p.kt]), rel=1e-6)

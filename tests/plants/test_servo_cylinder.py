@@ -15,14 +15,8 @@ import pytest
 from plants.base import Integrator
 from plants.rig import Excitation, Sensor, excitation_signal, experiment, run_experiment
 from plants.servo_cylinder import ServoCylinder, ServoCylinderParams, equilibrium
-from sysid.closedloop.force_position import transmission_zeros
 from sysid.errors import OptionError, PlantError
 from sysid.models import minimal_realization
-
-
-def _zeros(siso):
-    """Finite zeros of a SISO model (Rosenbrock pencil; control.zeros without slycot finds spurious ones)."""
-    return transmission_zeros(siso, siso.input_labels[0], siso.output_labels[0])
 
 DT = 1e-3
 
@@ -142,16 +136,16 @@ def _scaled(sys, plant):
     return control.ss(np.linalg.solve(S, A @ S), np.linalg.solve(S, B), C @ S, np.asarray(sys.D))
 
 
-def test_force_zeros_are_the_load_poles_and_cancel_in_position(plant, op):
+def test_force_zeros_are_the_load_poles_and_cancel_in_position(plant, op, siso_zeros):
     p = plant.params
     sys = _scaled(plant.linearize(op), plant)
-    zF = _zeros(sys[1, 0])
+    zF = siso_zeros(sys[1, 0])
     load = np.roots([p.m, p.b, p.k])
     # PLANTS.md: F/i zeros -6.458 +/- 25.007j = the roots of m s^2 + b s + k
     for z in (-6.458 + 25.007j, -6.458 - 25.007j):
         assert np.abs(zF - z).min() < 0.01 * abs(z)
     np.testing.assert_allclose(np.sort_complex(zF), np.sort_complex(load), rtol=1e-6)
-    assert _zeros(sys[0, 0]).size == 0  # x/i: no finite zeros
+    assert siso_zeros(sys[0, 0]).size == 0  # x/i: no finite zeros
     # x = F / (m s^2 + b s + k): the cascade has the load poles twice over, and they cancel
     cascade = control.series(sys[1, 0], control.tf2ss(control.tf([1.0], [p.m, p.b, p.k])))
     assert cascade.nstates == 8
