@@ -640,10 +640,7 @@ def _run(
     feedthrough: bool,
     stable: bool,
     offset: Offset,
-) -> tuple[Prepared, tuple[Any, ...], OrderSelection | None, dict[str, Any], NDArray[np.float64] | None]:
-    """The subspace algorithm on the data: ``(prep, model matrices, order selection, info, E2)``;
-    ``E2`` is the chosen model's sum of squared one-step prediction errors when the order
-    selection computed it (``None`` for a fixed order)."""
+) -> tuple[Prepared, tuple[Any, ...], OrderSelection | None, dict[str, Any]]:
     if weighting not in WEIGHTINGS:
         raise OptionError(f"unknown weighting {weighting!r}; use one of {', '.join(WEIGHTINGS)}")
     if criterion not in CRITERIA:
@@ -702,19 +699,18 @@ def _run(
 
     info = {"horizon": [p, f], "window": s, "hankel_rows": J, "weighting": weighting}
     if fixed is not None:
-        return prep, unscale(core.model(fixed, stable)), None, info, None
+        return prep, unscale(core.model(fixed, stable)), None, info
     cand = [n for n in cand if n <= (f - 1) * ny]
     if not cand:
         raise IdentificationError(f"no candidate order fits the horizons (p={p}, f={f}); give smaller orders")
     N_tot = sum(prep.lengths)
     floor = LAMBDA_FLOOR * prep.y_rms**2
-    aic, bic, vfit, models, E2s = [], [], [], [], []
+    aic, bic, vfit, models = [], [], [], []
     for n in cand:
         mats = unscale(core.model(n, stable))
         models.append(mats)
         A, B, C, D, K, _, _ = mats
         E2 = _lti.prediction_error_sum(A, B, C, D, K, prep.u, prep.y)
-        E2s.append(E2)
         ld = _logdet(E2 / N_tot, floor) if np.all(np.isfinite(E2)) else np.inf
         d = n * (nu + 2 * ny) + (ny * nu if feedthrough else 0)
         aic.append(N_tot * ld + 2 * d)  # Akaike's criterion (Ljung 1999, ch. 16)
@@ -749,7 +745,7 @@ def _run(
         horizon=(p, f),
         weighting=weighting,
     )
-    return prep, models[cand.index(chosen)], sel, info, E2s[cand.index(chosen)]
+    return prep, models[cand.index(chosen)], sel, info
 
 
 def select_order(
@@ -781,7 +777,7 @@ def select_order(
     -------
     OrderSelection
     """
-    _, _, sel, _, _ = _run(
+    _, _, sel, _ = _run(
         data,
         "auto",
         weighting=weighting,
@@ -872,7 +868,7 @@ def n4sid(
     >>> round(float(m.poles[0].real), 6)
     0.9
     """
-    prep, mats, sel, info, E2 = _run(
+    prep, mats, sel, info = _run(
         data,
         order,
         weighting=weighting,
@@ -885,7 +881,7 @@ def n4sid(
         offset=offset,
     )
     A, B, C, D, K, Lam, sim = mats
-    Lam = _prediction_error_covariance(A, B, C, D, K, prep, Lam, E2)
+    Lam = _prediction_error_covariance(A, B, C, D, K, prep, Lam)
     extra: dict[str, Any] = {"subspace": info}
     if sel is not None:
         extra["order_selection"] = sel.to_dict()
@@ -923,28 +919,34 @@ def _prediction_error_covariance(
     K: NDArray[np.float64],
     prep: Prepared,
     fallback: NDArray[np.float64],
-    E2: NDArray[np.float64] | None = None,
 ) -> NDArray[np.float64]:
     """The innovations covariance as the covariance of the model's one-step prediction errors on
     the estimation records (MATLAB's ``NoiseVariance`` of an estimated model; Ljung 1999, sec. 7.2,
-    eq. 7.13), each record from its estimated initial state (:func:`sysid._lti.prediction_error_sum`;
-    ``E2``: that sum when the order selection has it).
+    eq. 7.13).
 
     The subspace residuals' covariance (step 6) is the innovations covariance of the *system*;
     the model's own predictor, with its finite-data ``A, B, C, D, K``, makes errors of a different
     size, and a Kalman filter built from the model (the identification-to-estimator hand-off) is
-    consistent on data like the estimation records only with the latter. Falls back to
-    ``fallback`` when the predictor is unstable.
+    consistent on data like the estimation records only with the latter. The predictor starts at
+    zero, as such a filter does, and its transient (until ``rho(A - K C)^k < 1e-3``, at most a
+    quarter of a record) is left out; with the initial state estimated instead (the order
+    selection's :func:`sysid._lti.prediction_error_sum`) the VCC walls filter's mean NIS on its
+    estimation record is 4.78 for ny = 5, against 4.99 this way. Falls back to ``fallback`` when
+    the predictor is unstable.
     """
     F = A - K @ C
-    if F.size and _lti.spectral_radius(F) >= 1.0:
+    rho = _lti.spectral_radius(F) if F.size else 0.0
+    if rho >= 1.0:
         return fallback
-    if E2 is None:
-        E2 = _lti.prediction_error_sum(A, B, C, D, K, prep.u, prep.y)
-    N = sum(prep.lengths)
-    if N <= E2.shape[0] or not np.all(np.isfinite(E2)):
+    errs = []
+    for u, y in zip(prep.u, prep.y, strict=True):
+        skip = 0 if rho == 0.0 else int(min(np.ceil(np.log(1e-3) / np.log(rho)), y.shape[0] // 4))
+        e = y - _lti.predict(A, B, C, D, K, u, y, 1)
+        errs.append(e[skip:])
+    E = np.vstack(errs)
+    if E.shape[0] <= E.shape[1] or not np.all(np.isfinite(E)):
         return fallback
-    return E2 / N
+    return E.T @ E / E.shape[0]
 
 
 def _with_weighting(weighting: Weighting, doc: str):
