@@ -444,14 +444,9 @@ def idim_ls(
     if n <= p:
         raise DataError(f"{n} decimated samples are too few for {p} parameters; use a longer record")
     norms = np.linalg.norm(X, axis=0)
-    if not np.all(np.isfinite(X)) or np.any(norms == 0.0):
-        dead = [j for j in range(p) if not (np.isfinite(norms[j]) and norms[j] > 0.0)]
-        raise IdentificationError(
-            f"the IDIM observation matrix has {len(dead)} column(s) of zeros or non-finite values "
-            f"(terms {dead}): the record does not excite every term (no motion, or velocity of one sign "
-            "only for the asymmetric model); record a motion that moves both ways"
-        )
-    sv = np.linalg.svd(X / norms, compute_uv=False)
+    # columns scaled to unit norm; a column of zeros (a term the record never excites) stays zero
+    # and makes the matrix rank deficient below
+    sv = np.linalg.svd(X / np.where(norms > 0.0, norms, 1.0), compute_uv=False)
     if sv[-1] <= 1e-10 * sv[0]:
         raise IdentificationError(
             f"the IDIM observation matrix is rank deficient (condition {sv[0] / max(sv[-1], 1e-300):.3g}): "
