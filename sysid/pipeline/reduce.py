@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 import reduction
+from plants.pi_groups import nondimensionalize
 from sysid.errors import SolverError
 from sysid.models import statespace
 from sysid.pipeline.context import PlantRun
@@ -19,9 +20,8 @@ __all__ = ["run_reduction"]
 
 def _scaled(sys: Any, su: np.ndarray, sy: np.ndarray) -> Any:
     """``diag(1/sy) G diag(su)``: the model in per-unit-of-typical-variation inputs and outputs."""
-    return statespace(sys.A, np.asarray(sys.B) * su, np.asarray(sys.C) / sy[:, None],
-                      np.asarray(sys.D) * su / sy[:, None], sys.dt, input_names=sys.input_labels,
-                      output_names=sys.output_labels, state_names=sys.state_labels if sys.nstates else None)
+    return nondimensionalize(sys, 1.0, input_scales=su, output_scales=sy, input_names=sys.input_labels,
+                             output_names=sys.output_labels)
 
 
 def _figures(cmp: reduction.Comparison, w_max: float) -> dict[str, Any]:
@@ -56,7 +56,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     # compare in the plant's own scales (each input and output divided by its typical variation),
     # so that no output is weighed by its unit (Pa against m), and over the band the reduction is
     # meant for: a decade below the slowest removed (boundary-layer) mode
-    su = np.array([plant.inputs[plant.index("input", n)].scale for n in ins])
+    su = plant.input_scale[cols]
     sy = plant.output_scale
     fast = sp.timescale.fast_rate if sp.timescale is not None else 0.0
     w_max = min(0.1 * fast if fast > 0 else np.inf, np.pi / rd.dt)
@@ -66,8 +66,9 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         # DC-matching needs an invertible A22 of the balanced realisation; plain truncation does not
         bt = reduction.balanced_reduction(full, order, method="truncate", unstable="keep")
     grid = np.logspace(np.log10(w_max) - 3, np.log10(w_max) + 1, 400)
-    cmp_sp = reduction.compare(_scaled(full, su, sy), _scaled(sp.sys, su, sy), omega=grid)
-    cmp_bt = reduction.compare(_scaled(full, su, sy), _scaled(bt.sys, su, sy), omega=grid)
+    full_s = _scaled(full, su, sy)
+    cmp_sp = reduction.compare(full_s, _scaled(sp.sys, su, sy), omega=grid)
+    cmp_bt = reduction.compare(full_s, _scaled(bt.sys, su, sy), omega=grid)
     report: dict[str, Any] = {
         "operating_point": op.as_dict(),
         "poles_full": _poles(full),
