@@ -9,8 +9,8 @@ from pathlib import Path
 
 from plants import get_plant
 from plants.standard import standard_experiment, standard_records
-from sysid.cli._common import Formatter, emit_json, progress
-from sysid.errors import DataError, FileFormatError, OptionError, OutputExistsError
+from sysid.cli._common import Formatter, check_output, emit_json, progress
+from sysid.errors import DataError, FileFormatError, OptionError
 from sysid.io import dumps_json, read_json, write_dataset, write_json
 
 EXAMPLE = """examples:
@@ -113,18 +113,12 @@ def run(args: argparse.Namespace) -> int:
     if not out.is_dir():
         raise OptionError(f"folder {out} does not exist; create it or pass --out")
     man_path = out / MANIFEST
-    if man_path.exists() and not args.force:
-        raise OutputExistsError(f"{man_path} exists; pass --force to regenerate the datasets")
-    if not args.force:
-        # every file this would write, checked before the first is written (no partial output)
-        existing = sorted(f for f in _record_files(names) if (out / f).exists())
-        if existing:
-            raise OutputExistsError(
-                f"{out / existing[0]} exists ({len(existing)} of the files to write do); pass --force to replace them"
-            )
+    mine = _record_files(names)
+    # the manifest and every file this would write, checked before the first is written (no
+    # partial output)
+    check_output(man_path, args.force, *(out / f for f in sorted(mine)))
     files = generate(out, names, overwrite=args.force)
     old = _manifest_files(man_path) if man_path.exists() else {}
-    mine = _record_files(names)
     keep = {k: v for k, v in old.items() if k not in mine}
     manifest = {
         "format": "sysid-manifest/1",
