@@ -60,6 +60,7 @@ __all__ = [
     "read_mat",
     "read_dat",
     "read_npz",
+    "load_arrays",
     "load_experiment",
     "parse_csv_table",
     "to_jsonable",
@@ -588,18 +589,8 @@ def read_mat(
     column ``J`` of a matrix. Without ``dt``, the sample time comes from a ``t``/``time`` vector, or
     a ``Ts``/``dt`` (seconds) or ``fs`` (Hz) scalar in the file.
     """
-    import scipy.io
-
     p = Path(path)
-    if not p.is_file():
-        raise DataError(f"{p} does not exist")
-    try:
-        d = scipy.io.loadmat(p)
-    except NotImplementedError:
-        raise FileFormatError(f"{p} is a MATLAB v7.3 (HDF5) file; save it with save(..., '-v7')") from None
-    except (ValueError, TypeError, OSError, scipy.io.matlab.MatReadError) as exc:
-        raise FileFormatError(f"{p} is not a readable MATLAB file ({exc})") from None
-    return _read_arrays(d, p, inputs, outputs, dt, samples, units, "mat")
+    return _read_arrays(load_arrays(p, "mat"), p, inputs, outputs, dt, samples, units, "mat")
 
 
 def read_npz(
@@ -613,14 +604,31 @@ def read_npz(
 ) -> Experiment:
     """Read a numpy ``.npz`` archive; channels are array names, as for :func:`read_mat`."""
     p = Path(path)
+    return _read_arrays(load_arrays(p, "npz"), p, inputs, outputs, dt, samples, units, "npz")
+
+
+def load_arrays(path: str | os.PathLike[str], kind: str | None = None) -> dict[str, np.ndarray]:
+    """The named arrays of a MATLAB v5/v7 ``.mat`` file (:func:`scipy.io.loadmat`, with its
+    ``__header__`` entries) or a numpy ``.npz`` archive (no pickles); ``kind`` ``"mat"`` or
+    ``"npz"``, by default from the extension. A file that cannot be read is a one-line
+    :class:`~sysid.errors.FileFormatError`."""
+    p = Path(path)
     if not p.is_file():
         raise DataError(f"{p} does not exist")
+    if (kind or ("npz" if p.suffix.lower() == ".npz" else "mat")) == "npz":
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        except (ValueError, OSError) as exc:
+            raise FileFormatError(f"{p} is not a readable .npz archive ({exc})") from None
+    import scipy.io
+
     try:
-        with np.load(p, allow_pickle=False) as z:
-            d = {k: z[k] for k in z.files}
-    except (ValueError, OSError) as exc:
-        raise FileFormatError(f"{p} is not a readable .npz archive ({exc})") from None
-    return _read_arrays(d, p, inputs, outputs, dt, samples, units, "npz")
+        return scipy.io.loadmat(p)
+    except NotImplementedError:
+        raise FileFormatError(f"{p} is a MATLAB v7.3 (HDF5) file; save it with save(..., '-v7')") from None
+    except (ValueError, TypeError, OSError, scipy.io.matlab.MatReadError) as exc:
+        raise FileFormatError(f"{p} is not a readable MATLAB file ({exc})") from None
 
 
 def _indices(spec: Sequence[int] | Sequence[str] | str | None, what: str, path: Path) -> list[int]:

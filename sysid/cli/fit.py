@@ -35,7 +35,7 @@ from sysid.curves.fileio import curvefit_to_dict, save_curvefit
 from sysid.curves.result import CurveFit
 from sysid.curves.rigdata import is_protocol_record, protocol_columns, protocol_points
 from sysid.errors import DataError, FileFormatError, OptionError
-from sysid.io import dataset_paths, load_experiment, read_dataset
+from sysid.io import dataset_paths, load_arrays, load_experiment, read_dataset
 
 EXAMPLE = """examples:
   sysid fit friction rig_friction.csv --model stribeck -o friction.json
@@ -232,21 +232,8 @@ def _table(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         header, table = parse_csv_table(text, path)
         return {h: table[:, j] for j, h in enumerate(header)}, {}
     if ext in (".mat", ".npz"):
-        if ext == ".mat":
-            import scipy.io
-
-            try:
-                raw = scipy.io.loadmat(path)
-            except (NotImplementedError, ValueError, TypeError, OSError, scipy.io.matlab.MatReadError) as exc:
-                raise FileFormatError(f"{path} is not a readable MATLAB v5/v7 file ({exc})") from None
-        else:
-            try:
-                with np.load(path, allow_pickle=False) as z:
-                    raw = {k: z[k] for k in z.files}
-            except (ValueError, OSError) as exc:
-                raise FileFormatError(f"{path} is not a readable .npz archive ({exc})") from None
         cols = {}
-        for k, v in raw.items():
+        for k, v in load_arrays(path).items():
             a = np.asarray(v)
             if not k.startswith("__") and np.issubdtype(a.dtype, np.number) and a.ndim <= 2 and a.size > 1:
                 if a.ndim == 1 or 1 in a.shape:
