@@ -902,6 +902,15 @@ def check_excitation_order(
         )
 
 
+def constant_channels(arrays: Sequence[NDArray[np.float64]]) -> list[int]:
+    """Columns that are constant over all the records ``arrays`` (each (N_e, n)): range at most
+    ``1e-12`` of their largest magnitude."""
+    lo = np.min([colwise(np.min, a) for a in arrays], axis=0)
+    hi = np.max([colwise(np.max, a) for a in arrays], axis=0)
+    level = np.maximum(np.maximum(np.abs(lo), np.abs(hi)), np.finfo(float).tiny)
+    return [j for j in range(lo.size) if hi[j] - lo[j] <= 1e-12 * level[j]]
+
+
 def _check_excitation(exps: Sequence[Experiment]) -> None:
     """Refuse records without inputs or outputs, and constant channels."""
     first = exps[0]
@@ -910,15 +919,12 @@ def _check_excitation(exps: Sequence[Experiment]) -> None:
     if first.ny == 0:
         raise IdentificationError("the data have no output channel; identification needs at least one output")
     for kind, names, key in (("input", first.input_names, "u"), ("output", first.output_names, "y")):
-        lo = np.min([colwise(np.min, getattr(e, key)) for e in exps], axis=0)
-        hi = np.max([colwise(np.max, getattr(e, key)) for e in exps], axis=0)
-        level = np.maximum(np.abs(lo), np.abs(hi))
-        for j, name in enumerate(names):
-            if hi[j] - lo[j] <= 1e-12 * max(level[j], np.finfo(float).tiny):
-                what = "no excitation" if kind == "input" else "nothing to identify"
-                raise IdentificationError(
-                    f"{kind} {name!r} is constant over the record ({what}); excite it or leave it out"
-                )
+        const = constant_channels([getattr(e, key) for e in exps])
+        if const:
+            what = "no excitation" if kind == "input" else "nothing to identify"
+            raise IdentificationError(
+                f"{kind} {names[const[0]]!r} is constant over the record ({what}); excite it or leave it out"
+            )
 
 
 def prepare_for(model: Any, data: Experiment | Sequence[Experiment]) -> Prepared:

@@ -481,6 +481,13 @@ def resid(
     N = sum(u.shape[0] for u in us)
     if N <= 2 * M + 1:
         raise DataError(f"residual analysis for max_lag={M} needs more than {2 * M + 1} samples, got {N}")
+    const = _lti.constant_channels(us)
+    if const:
+        names_in = m.input_names or tuple(exps[0].input_names)
+        raise DataError(
+            f"input {names_in[const[0]]!r} is constant over the record; the residual-input correlation test needs "
+            "an input that varies (use an estimation or validation record)"
+        )
     es = []
     for u, y in zip(us, ys, strict=True):
         xs = _initial_state(x0opt, m, u, y, 1)
@@ -496,17 +503,6 @@ def resid(
     u0 = np.diag(Ruu[2 * M]).copy()
     if np.any(e0 == 0.0):
         raise DataError("a residual channel is identically zero; nothing to test")
-    if np.any(u0 == 0.0):
-        raise DataError("an input channel is identically zero (after removing u0); nothing to test")
-    names_in = m.input_names or tuple(exps[0].input_names)
-    for j in range(nu):
-        lo = min(float(np.min(u[:, j])) for u in us)
-        hi = max(float(np.max(u[:, j])) for u in us)
-        if hi - lo <= 1e-12 * max(abs(lo), abs(hi)):
-            raise DataError(
-                f"input {names_in[j]!r} is constant over the record; the residual-input correlation test needs "
-                "an input that varies (use an estimation or validation record)"
-            )
     ree = Ree / np.sqrt(np.outer(e0, e0))[None]
     reu = Reu / np.sqrt(np.outer(e0, u0))[None]
     ruu_diag = np.stack([Ruu[:, j, j] / u0[j] for j in range(nu)], axis=1)  # (4M+1, nu), lags -2M..2M
