@@ -33,10 +33,10 @@ others, the integrating-disturbance model of offset-free estimation (Pannocchia 
 Outputs that are not integrated may still depend on the integrated levels -- the servo's
 force on its position through the load spring (``F = k x + ...``), which a model of the rates
 cannot represent. With ``coupling=True`` that dependence, ``y_O(t) += L (y_J(t) - y0_J) + c``, is
-fitted by one linear least-squares step on the estimation records, ``y_J(t)`` the integrated
-outputs of the model's simulation (the servo: ``L = 1.6e4 N/m`` against the spring rate
-``k = 1.60e4 N/m``). It is one step, not a joint fit: the rate model has already taken from the
-coupled outputs what its states can explain of the level.
+fitted on the estimation records, ``y_J(t)`` the integrated outputs of the model's simulation,
+by alternating linear least squares in ``(L, c)`` and in the records' initial states (the servo:
+``L = 1.6e4 N/m`` against the spring rate ``k = 1.60e4 N/m``). The rate model itself is not
+refitted: it has already taken from the coupled outputs what its states can explain of the level.
 The operating input is moved to where the identified rate is zero,
 ``u0' = u0 - G_J(1)^+ mean(d_J)`` (``G(1)`` the steady-state gain, ``+`` the pseudo-inverse), so
 that the integrator is at rest at ``u0'``; the other outputs' ``y0`` move by ``G(1) (u0' - u0)``.
@@ -55,7 +55,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import numpy as np
 from numpy.typing import NDArray
@@ -154,8 +154,8 @@ class Recipe:
         choices = {
             "criterion": subspace.CRITERIA,
             "weighting": subspace.WEIGHTINGS,
-            "offset": ("mean", "none", "linear"),
-            "pem_focus": ("simulation", "prediction"),
+            "offset": get_args(_lti.Offset),
+            "pem_focus": get_args(pem.Focus),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -353,10 +353,6 @@ def difference(data: Experiment | Sequence[Experiment], outputs: Sequence[str]) 
     return out
 
 
-def _stable_part(A: NDArray[np.float64]) -> bool:
-    return _lti.spectral_radius(A) < 1.0
-
-
 def integrate(
     model: IdentifiedModel,
     outputs: Sequence[str],
@@ -458,14 +454,12 @@ def integrate(
     sys = statespace(
         Aa, Ba, Ca, Da, dt, input_names=model.input_names, output_names=model.output_names, state_names=names
     )
-    units = list(model.output_units)
-    for j in J:
-        units[j] = units[j][:-2] if units[j].endswith("/s") else units[j]
+    units = list(exps[0].output_units)  # the raw records' (the rate model's carry a "/s")
     info = {
         "outputs": [model.output_names[j] for j in J],
         "drift": bool(drift),
         "u0_shift": du.tolist(),
-        "rate_model_stable": _stable_part(A),
+        "rate_model_stable": model.is_stable(),
         "rate_model_fit": thaw(model.fit),
     }
     out = IdentifiedModel(
@@ -662,10 +656,9 @@ def identify(
         olo, ohi = recipe.orders
         kw.update(orders=range(olo, max(olo, min(ohi, 8) if quick else ohi) + 1), criterion=recipe.criterion)
     m, w_n = _caught(subspace.n4sid, est, recipe.order, **kw)
-    n4 = m
 
     # PEM from the N4SID model (a stable one: the simulation error of an unstable start diverges)
-    start = m if _stable_part(m.A) or recipe.pem_focus == "prediction" else None
+    start = m if m.is_stable() or recipe.pem_focus == "prediction" else None
     w_p: tuple[str, ...] = ()
     if start is None:
         start, w_p = _caught(subspace.n4sid, est, m.nx, **{**kw, "stable": True, "orders": None})
@@ -679,7 +672,7 @@ def identify(
         restarts=1 if quick else recipe.pem_restarts,
         val=vest,
     )
-    n4_model, w_ni = _caught(finish, n4)
+    n4_model, w_ni = _caught(finish, m)
     pem_model, w_pi = _caught(finish, p)
     return RecipeModels(
         recipe=recipe,

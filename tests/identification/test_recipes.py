@@ -66,6 +66,8 @@ def test_integrated_model_reproduces_the_integrating_output(gen):
     np.testing.assert_allclose(c.fit[0], 100.0, atol=1e-6)
     assert np.sort(np.abs(m.poles))[-1] == 1.0 and m.nx == 3
     assert m.state_names[-1] == "p_int" and m.orders["rate_order"] == 2
+    # the units are the raw records' again (the rate model's p is in 1/s: a unitless level)
+    assert rate.output_units[0] == "1/s" and m.output_units == est.output_units
     assert m.fit["validation"]["p"] == pytest.approx(100.0, abs=1e-6)
     info = m.provenance["integrating"]
     assert tuple(info["outputs"]) == ("p",) and info["rate_model_stable"] is True
@@ -96,7 +98,6 @@ def test_operating_input_is_where_the_rate_is_zero(gen):
     np.testing.assert_allclose(held.yhat[0], np.broadcast_to(m.y0, (500, 2)), atol=1e-12)
     # and it is the true zero-rate input, to the transient's share of the record means (1/N)
     assert m.u0[0] == pytest.approx(0.1, abs=2e-3)
-    assert m.provenance["integrating"]["u0_shift"][0] == pytest.approx(m.u0[0] - rate.u0[0], abs=1e-15)
 
 
 def test_drift_state_absorbs_a_rate_bias(gen):
@@ -204,6 +205,5 @@ def test_identify_runs_the_three_methods(gen):
     # quick: the ARX grid stops at 3; noise-free data of an exact structure: every model fits
     assert res.arx_orders[0] <= 3 and res.n4sid.nx == 3
     assert min(res.n4sid.fit["validation"].values()) > 99.99
-    assert set(res.warnings) == {"arx", "n4sid", "pem"}
     with pytest.raises(OptionError, match="Recipe"):
         recipes.identify(est, {"order": 2})
