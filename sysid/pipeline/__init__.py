@@ -33,13 +33,14 @@ import pickle
 import shutil
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from plants import get_plant, plant_names
 from sysid._version import __version__
+from sysid.data import thaw
 from sysid.errors import OptionError, OutputExistsError
 from sysid.io import atomic_write, dumps_json
 from sysid.pipeline.closed_loop import run_closed_loop
@@ -166,14 +167,14 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     failures: list[str] = []
     timing: dict[str, dict[str, float]] = {}
     tracebacks: list[str] = []
-    for out in outcomes:
-        ctx = PlantRun(name=out.name, plant=get_plant(out.name), folder=folder / out.name, quick=config.quick,
-                       seed=config.seed, report=out.report, signals=out.signals, log=list(out.log))
+    for oc in outcomes:
+        ctx = PlantRun(name=oc.name, plant=get_plant(oc.name), folder=folder / oc.name, quick=config.quick,
+                       seed=config.seed, report=oc.report, signals=oc.signals, log=list(oc.log))
         runs.append(ctx)
-        report["plants"][out.name] = out.report
-        failures += list(out.failures)
-        timing[out.name] = dict(out.timing)
-        tracebacks += list(out.tracebacks)
+        report["plants"][oc.name] = oc.report
+        failures += list(oc.failures)
+        timing[oc.name] = dict(oc.timing)
+        tracebacks += list(oc.tracebacks)
     report["run"] = {
         "name": name,
         "version": __version__,
@@ -259,16 +260,7 @@ def _run_plant(task: tuple[str, Path, bool, int], progress: Callable[[str], None
     for sec in SECTIONS:
         ctx.report.setdefault(sec, {})
     report = json.loads(dumps_json(ctx.report))  # plain JSON types (it crosses a process boundary)
-    return _Outcome(pname, report, _plain(ctx.signals), tuple(ctx.log), timing, tuple(failures), tuple(tracebacks))
-
-
-def _plain(obj: Any) -> Any:
-    """Signals with read-only mappings turned into dicts (numpy arrays kept)."""
-    if isinstance(obj, Mapping):
-        return {k: _plain(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return type(obj)(_plain(v) for v in obj)
-    return obj
+    return _Outcome(pname, report, thaw(ctx.signals), tuple(ctx.log), timing, tuple(failures), tuple(tracebacks))
 
 
 def _jobs(jobs: int, n_plants: int) -> int:
