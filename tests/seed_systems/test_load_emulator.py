@@ -17,6 +17,7 @@ from plants.load_emulator import (
     actual_load_pressure,
     load_loop_model,
 )
+from plants.pi_groups import nondimensionalize
 from plants.rig import Excitation, excitation_signal, experiment, run_experiment
 from sysid.errors import OptionError, PlantError
 from sysid.metrics import fit
@@ -104,12 +105,10 @@ def test_fast_slow_split(emulator, emulator_op):
         assert np.min(np.abs(got - e)) < 0.02 * abs(e) + 0.35, (e, got)
     assert sp.timescale.epsilon < 0.05  # measured 0.035
     # outputs in their typical scales, a decade below the slowest removed mode (22 Hz): 9.7 %
-    su = np.array([c.scale for c in emulator.inputs])
-    sy = emulator.output_scale
-    from sysid.pipeline.reduce import _scaled
-
+    su, sy = emulator.input_scale, emulator.output_scale
     w_max = 0.1 * sp.timescale.fast_rate
-    c = reduction.compare(_scaled(full, su, sy), _scaled(sp.sys, su, sy), omega=np.logspace(-1, np.log10(w_max), 200))
+    full_s, red_s = (nondimensionalize(m, 1.0, input_scales=su, output_scales=sy) for m in (full, sp.sys))
+    c = reduction.compare(full_s, red_s, omega=np.logspace(-1, np.log10(w_max), 200))
     assert c.max_rel_error(w_max) < 0.12
     # every pressure fast: the line-shaft resonance goes with them (epsilon 64) -- the negative case
     bad = emulator.split("pressures")
