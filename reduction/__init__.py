@@ -3,8 +3,9 @@
 Linear, plant-independent part (continuous and discrete time); every reduced model keeps the
 inputs' and outputs' names and the model's ``dt``:
 
-- :func:`residualize` (singular perturbation of named states or linear fast coordinates, with a
-  time-scale diagnostic), :func:`participation_factors`, :func:`suggest_fast`;
+- :func:`residualize` (singular perturbation of named states or linear fast coordinates on the
+  quasi-steady, corrected or invariant slow manifold, with a time-scale diagnostic),
+  :func:`participation_factors`, :func:`suggest_fast`;
 - :func:`balanced_reduction` (square-root balanced truncation and DC-matching balanced
   residualisation, unstable modes kept on request), :func:`hankel_singular_values`,
   :func:`gramian_factors`, :func:`lyapunov_factor`, :func:`stable_unstable_split`;
@@ -41,6 +42,7 @@ from reduction.plants import (
 from reduction.qss import QSSPlant, RateCoordinate
 from reduction.singular_perturbation import (
     FastSuggestion,
+    Manifold,
     Participation,
     TimeScale,
     participation_factors,
@@ -65,6 +67,7 @@ __all__ = [
     "AdditiveSplit",
     "Comparison",
     "residualize",
+    "Manifold",
     "participation_factors",
     "suggest_fast",
     "balanced_reduction",

@@ -186,6 +186,9 @@ class Reduction:
         discrete time, after diagonal balancing); None for ``"bt"``.
     timescale : TimeScale or None
         The time-scale diagnostic of a ``"spa"`` reduction.
+    manifold : {"quasi-steady", "corrected", "invariant"} or None
+        The slow manifold of a ``"spa"`` reduction (:func:`reduction.residualize`); None for
+        the balanced methods.
     """
 
     sys: control.StateSpace
@@ -201,6 +204,7 @@ class Reduction:
     n_unstable: int = 0
     cond: float | None = None
     timescale: TimeScale | None = None
+    manifold: str | None = None
 
     @property
     def order(self) -> int:
@@ -225,6 +229,8 @@ class Reduction:
             "n_unstable": self.n_unstable,
             "cond": self.cond,
         }
+        if self.manifold is not None:
+            out["manifold"] = self.manifold
         if self.timescale is not None:
             out["timescale"] = self.timescale.summary()
         return out

@@ -41,7 +41,7 @@ from plants.base import OperatingPoint, Plant
 from reduction._common import Reduction, check_statespace
 from reduction.balanced import balanced_reduction
 from reduction.qss import QSSPlant, RateCoordinate
-from reduction.singular_perturbation import residualize, suggest_fast
+from reduction.singular_perturbation import Manifold, residualize, suggest_fast
 from sysid.errors import OptionError
 from sysid.models import statespace
 
@@ -282,6 +282,7 @@ def reduce_plant(
     op: OperatingPoint | None = None,
     dt: float | None = None,
     unstable: Literal["error", "keep"] = "error",
+    manifold: Manifold = "quasi-steady",
 ) -> PlantReduction:
     """Linearise a plant at an operating point and reduce it.
 
@@ -307,6 +308,9 @@ def reduce_plant(
     unstable : {"error", "keep"}
         ``bt``/``bt-dc`` with unstable or integrating modes: refuse, or keep them and reduce the
         stable part (:func:`reduction.balanced_reduction`).
+    manifold : {"quasi-steady", "corrected", "invariant"}
+        ``spa``: where the fast coordinates are put (:func:`reduction.residualize`). ``qss``
+        takes the quasi-steady manifold only (see :mod:`reduction.qss`).
 
     Returns
     -------
@@ -333,14 +337,21 @@ def reduce_plant(
     if method in ("bt", "bt-dc"):
         if split is not None or fast is not None or coordinates:
             raise OptionError(f"{method} takes order=R, not a split or fast states")
+        if manifold != "quasi-steady":
+            raise OptionError(f"manifold={manifold!r} applies to spa, not {method}")
         if order is None:
             raise OptionError(f"{method} needs order=R (the number of states to keep)")
         red = balanced_reduction(full, order, method="truncate" if method == "bt" else "residualize", unstable=unstable)
         return PlantReduction(plant, method, None, op, full, red.sys, red)
     fast_t, coords, slow, _ = _fast_set(plant, full, split, fast, order, op, coordinates)
     if method == "spa":
-        red = residualize(full, fast_t, coordinates=coords or None, slow=slow)
+        red = residualize(full, fast_t, coordinates=coords or None, slow=slow, manifold=manifold)
         return PlantReduction(plant, method, split, op, full, red.sys, red)
+    if manifold != "quasi-steady":
+        raise OptionError(
+            f"qss puts the nonlinear plant's fast states on the quasi-steady manifold only, not {manifold!r}; "
+            "use spa for the corrected and invariant manifolds of the linearisation"
+        )
     if split is not None:
         q = qss_plant(plant, split, op=op)
     else:

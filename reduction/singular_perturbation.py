@@ -21,6 +21,36 @@ ch. 2; PLANTS.md sec. 0):
 Both keep the steady-state gain exactly (``G_r(0) = G(0)``, ``G_r(1) = G(1)``) and the kept
 states keep their physical meaning and names.
 
+The quasi-steady manifold ``x_f = K x_s + L u`` is exact only as ``epsilon -> 0``: the reduced poles
+are ``O(epsilon)`` from the full model's slow poles (``manifold="quasi-steady"``, the classical
+reduction). Two refinements keep the same states and the exact steady state:
+
+* ``manifold="invariant"``: the exact slow manifold, the invariant subspace ``x_f = K x_s`` of the
+  unforced model, from the nonsymmetric Riccati equation
+
+      ``R(K) = A21 + A22 K - K A11 - K A12 K = 0``      (Kokotovic [5]_; the same in discrete time),
+
+  solved by Newton's method from the quasi-steady ``K`` (each step a Sylvester equation,
+  ``(A22 - K A12) dK - dK (A11 + A12 K) = -R(K)``). The reduced poles are then *exactly* the
+  full model's slow poles, ``eig(A11 + A12 K)``; with a constant input the manifold is
+  ``x_f = K x_s + L u``, ``(delta I - A22 + K A12) L = B2 - K B1``, which is invariant too, so the
+  steady state stays exact. What is left out is only the boundary layer (the fast transient off
+  the manifold).
+* ``manifold="corrected"``: one fixed-point step of the same equation from the quasi-steady
+  manifold, ``[K1, L1] = (delta I - A22 + K0 A12)^-1 [A21 - K0 (A11 - delta I), B2 - K0 B1]``
+  (the iteration of [5]_), with ``delta = 0`` (continuous) or ``1`` (discrete); the quasi-steady
+  manifold is the same step from ``K = 0``. In continuous time it is the manifold of
+  ``d^2 x_f / dt^2 = 0`` (the zero-derivative principle of Gear et al. [4]_, one order above
+  ``dx_f/dt = 0``); its poles are ``O(epsilon^2)`` from the full model's.
+
+Neither is better everywhere. On the vapour-compression SP6 split (``epsilon = 0.29``) the
+quasi-steady reduction errs 13.9 % of the range on the evaporator pressure after a compressor
+step, the corrected one 3.4 % and the invariant one 2.9 %; on the servo-cylinder's R2 frequency
+response to 15 Hz the order reverses: 4.6 % quasi-steady, 4.4 % corrected, 17.9 % invariant
+(``tests/reduction/test_plant_reductions.py``). The
+invariant manifold exists only when every fast mode is faster than every kept one; else
+:class:`SolverError`. The nonlinear :mod:`reduction.qss` has the quasi-steady manifold only.
+
 A fast *coordinate* may be a linear combination of states, such as the flow-mismatch velocity
 ``eta = v - c xv`` of a servo-cylinder (PLANTS.md sec. 1, R2): the change of coordinates
 ``z = T x`` stacks the kept physical states (slow coordinates, rows of the identity) over the fast
@@ -37,6 +67,11 @@ References
    (participation factors, eq. 9).
 .. [3] G. C. Verghese, I. J. Perez-Arriaga, F. C. Schweppe, "Selective modal analysis ... part II:
    the dynamic stability problem", IEEE Trans. PAS 101(9), 1982, pp. 3126-3134.
+.. [4] C. W. Gear, T. J. Kaper, I. G. Kevrekidis, A. Zagaris, "Projecting to a slow manifold:
+   singularly perturbed systems and legacy codes", SIAM J. Appl. Dyn. Syst. 4(3), 2005,
+   pp. 711-732 (the zero-derivative principle).
+.. [5] P. V. Kokotovic, "A Riccati equation for block-diagonalization of ill-conditioned
+   systems", IEEE Trans. Automatic Control 20(6), 1975, pp. 812-814.
 """
 
 from __future__ import annotations
@@ -44,7 +79,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import control
 import numpy as np
@@ -65,6 +100,7 @@ from sysid.errors import OptionError, SolverError
 from sysid.models import state_scaling
 
 __all__ = [
+    "Manifold",
     "TimeScale",
     "Participation",
     "FastSuggestion",
@@ -75,6 +111,11 @@ __all__ = [
 
 Array = NDArray[np.float64]
 CArray = NDArray[np.complex128]
+
+#: which manifold the fast coordinates are put on (module docstring)
+Manifold = Literal["quasi-steady", "corrected", "invariant"]
+#: Newton iterations allowed for the invariant manifold (quadratic convergence: 3-6 are typical)
+MAX_NEWTON = 50
 
 
 # ---------------------------------------------------------------------------------------------
@@ -181,8 +222,7 @@ def _coordinate_rows(
         return {}
     if not isinstance(coordinates, Mapping):
         raise OptionError(
-            "coordinates must map a coordinate name to {state: coefficient}, "
-            "e.g. {'eta': {'v': 1.0, 'xv': -8.99}}"
+            "coordinates must map a coordinate name to {state: coefficient}, e.g. {'eta': {'v': 1.0, 'xv': -8.99}}"
         )
     rows: dict[str, Array] = {}
     for name, combo in coordinates.items():
@@ -195,15 +235,11 @@ def _coordinate_rows(
         row = np.zeros(len(states))
         for st, c in combo.items():
             if st not in states:
-                raise OptionError(
-                    f"coordinate {name!r}: unknown state {st!r}; the model's states are {list(states)}"
-                )
+                raise OptionError(f"coordinate {name!r}: unknown state {st!r}; the model's states are {list(states)}")
             try:
                 cf = float(c)
             except (TypeError, ValueError):
-                raise OptionError(
-                    f"coordinate {name!r}: coefficient of {st!r} must be a number, got {c!r}"
-                ) from None
+                raise OptionError(f"coordinate {name!r}: coefficient of {st!r} must be a number, got {c!r}") from None
             if not math.isfinite(cf):
                 raise OptionError(f"coordinate {name!r}: coefficient of {st!r} is {cf}; it must be finite")
             row[states.index(st)] = cf
@@ -237,6 +273,63 @@ def _balanced_solve(M: Array, R: Array, what: str, max_cond: float) -> tuple[Arr
     return s[:, None] * Y, cond
 
 
+def _manifold_step(
+    KA: Array, Az: Array, Bz: Array, ns: int, delta: float, what: str, max_cond: float
+) -> tuple[Array, float]:
+    """One fixed-point step of the slow manifold ``z_f = KA x_s + KB u`` (module docstring):
+
+        ``[KA+, KB+] = (delta I - A22 + KA A12)^-1 [A21 - KA (A11 - delta I), B2 - KA B1]``,
+
+    the quasi-steady manifold from ``KA = 0``; a fixed point solves ``R(KA) = 0``. Returns
+    ``[KA+, KB+]``, shape (nf, ns + nu), and the balanced condition number of the matrix inverted.
+    """
+    A11, A12, A21, A22 = Az[:ns, :ns], Az[:ns, ns:], Az[ns:, :ns], Az[ns:, ns:]
+    B1, B2 = Bz[:ns], Bz[ns:]
+    M = delta * np.eye(A22.shape[0]) - A22 + KA @ A12
+    R = np.hstack([A21 - KA @ (A11 - delta * np.eye(ns)), B2 - KA @ B1])
+    return _balanced_solve(M, R, what, max_cond)
+
+
+def _invariant_manifold(Az: Array, ns: int, K0: Array, dt: float, fast: list[str]) -> Array:
+    """The invariant slow subspace ``z_f = K x_s`` of ``Az``: ``R(K) = A21 + A22 K - K A11 - K A12 K = 0``.
+
+    Newton's method from the quasi-steady ``K0`` ([5]_), each step the Sylvester equation
+    ``(A22 - K A12) dK - dK (A11 + A12 K) = -R(K)``, in diagonally balanced coordinates (the
+    residual test is then free of the physical units). The root found must continue the
+    quasi-steady manifold: every pole of ``A11 + A12 K`` slower than every pole of
+    ``A22 - K A12`` (together they are the poles of ``Az``), else :class:`SolverError`.
+    """
+    s = state_scaling(Az)
+    Ab = Az * (s[None, :] / s[:, None])  # diag(1/s) Az diag(s)
+    ss, sf = s[:ns], s[ns:]
+    K = K0 * (ss[None, :] / sf[:, None])  # the same manifold in balanced coordinates
+    A11, A12, A21, A22 = Ab[:ns, :ns], Ab[:ns, ns:], Ab[ns:, :ns], Ab[ns:, ns:]
+    scale = float(np.linalg.norm(Ab, 1))
+    res = math.inf
+    for _ in range(MAX_NEWTON):
+        R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
+        res = float(np.linalg.norm(R, 1)) / (scale * (1.0 + float(np.linalg.norm(K, 1))) ** 2)
+        if not math.isfinite(res):
+            break
+        if res <= 64.0 * np.finfo(float).eps:
+            slow = mode_rates(np.linalg.eigvals(A11 + A12 @ K), dt)
+            fast_r = mode_rates(np.linalg.eigvals(A22 - K @ A12), dt)
+            if slow.max() < fast_r.min():
+                return K * (sf[:, None] / ss[None, :])
+            raise SolverError(
+                f"the invariant manifold of the fast set {fast} holds a mode slower than a kept one "
+                f"(rates {fast_r.min():.3g} <= {slow.max():.3g} rad/s): the time scales are not "
+                "separated; use the quasi-steady or corrected manifold, or other fast states"
+            )
+        with np.errstate(all="ignore"):
+            K = K + scipy.linalg.solve_sylvester(A22 - K @ A12, -(A11 + A12 @ K), -R)
+    raise SolverError(
+        f"the invariant manifold of the fast set {fast} did not converge in {MAX_NEWTON} Newton steps "
+        f"(relative residual {res:.3g}): the time scales are not separated; use the quasi-steady "
+        "or corrected manifold, or other fast states"
+    )
+
+
 def residualize(
     sys: control.StateSpace,
     fast: Sequence[str],
@@ -244,6 +337,7 @@ def residualize(
     coordinates: Mapping[str, Mapping[str, float]] | None = None,
     slow: Sequence[str] | None = None,
     max_cond: float = 1e10,
+    manifold: Manifold = "quasi-steady",
 ) -> Reduction:
     """Residualise fast states (or fast linear coordinates) of a linear model, keeping names.
 
@@ -265,6 +359,11 @@ def residualize(
         Largest condition number accepted for ``A22`` (continuous) or ``I - A22`` (discrete),
         after diagonal balancing; above it the fast set holds a slow or integrating mode and
         :class:`OptionError` is raised. ``1e10`` leaves about six significant digits.
+    manifold : {"quasi-steady", "corrected", "invariant"}
+        Where the fast coordinates are put (module docstring): the classical quasi-steady
+        manifold (``dx_f/dt = 0``), its first-order correction, or the exact invariant slow
+        manifold, whose reduced poles are the full model's slow poles. All three keep the kept
+        states' names and the exact steady state.
 
     Returns
     -------
@@ -279,8 +378,11 @@ def residualize(
     ------
     OptionError
         An unknown state or coordinate, a fast set that is empty or holds every state, fast
-        coordinates that do not complete a coordinate system with the slow states, or a singular
-        or badly conditioned ``A22`` / ``I - A22``.
+        coordinates that do not complete a coordinate system with the slow states, a singular
+        or badly conditioned ``A22`` / ``I - A22``, or an unknown ``manifold``.
+    SolverError
+        ``manifold="invariant"`` when the Riccati equation has no solution that continues the
+        quasi-steady manifold (the fast set's modes are not all faster than the kept ones).
 
     Examples
     --------
@@ -303,11 +405,13 @@ def residualize(
     nf = len(fast_t)
     if nf >= n:
         raise OptionError(
-            f"the fast set {list(fast_t)} has {nf} coordinates for a model of {n} states; "
-            "keep at least one slow state"
+            f"the fast set {list(fast_t)} has {nf} coordinates for a model of {n} states; keep at least one slow state"
         )
     if not (isinstance(max_cond, int | float) and max_cond > 1):
         raise OptionError(f"max_cond={max_cond!r} must be a number > 1")
+    max_cond = float(max_cond)
+    if manifold not in get_args(Manifold):
+        raise OptionError(f"unknown manifold {manifold!r}; use one of {', '.join(get_args(Manifold))}")
     if slow is None:
         replaced: list[str] = []
         for c in fast_t:
@@ -353,21 +457,27 @@ def residualize(
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     Tinv = np.linalg.solve(T, np.eye(n))
     Az, Bz, Cz = T @ A @ Tinv, T @ B, C @ Tinv
-    A11, A12, A21, A22 = Az[:ns, :ns], Az[:ns, ns:], Az[ns:, :ns], Az[ns:, ns:]
-    B1, B2, C1, C2 = Bz[:ns], Bz[ns:], Cz[:, :ns], Cz[:, ns:]
+    A11, A12, A22 = Az[:ns, :ns], Az[:ns, ns:], Az[ns:, ns:]
+    B1, C1, C2 = Bz[:ns], Cz[:, :ns], Cz[:, ns:]
     discrete = is_discrete(sys)
+    delta = 1.0 if discrete else 0.0
     # quasi-steady state z_f = M^-1 (A21 x_s + B2 u) with M = -A22 (dz_f/dt = 0) or
-    # M = I - A22 (z_f[k+1] = z_f[k])  [1, sec. 2.1]; PLANTS.md sec. 0
-    M = np.eye(nf) - A22 if discrete else -A22
+    # M = I - A22 (z_f[k+1] = z_f[k])  [1, sec. 2.1]; PLANTS.md sec. 0: the step from KA = 0
     what = "I - A22 (discrete time)" if discrete else "A22"
-    K, cond = _balanced_solve(
-        M, np.hstack([A21, B2]), f"{what} of the fast set {list(fast_t)}", float(max_cond)
-    )
+    K, cond = _manifold_step(np.zeros((nf, ns)), Az, Bz, ns, delta, f"{what} of the fast set {list(fast_t)}", max_cond)
+    if manifold == "corrected":
+        K, _ = _manifold_step(K[:, :ns], Az, Bz, ns, delta, f"the corrected manifold's {what}", max_cond)
+    elif manifold == "invariant":
+        KA_inv = _invariant_manifold(Az, ns, K[:, :ns], sample_time(sys), list(fast_t))
+        # a fixed point: the step returns KA_inv and the input part of the invariant manifold
+        K, _ = _manifold_step(KA_inv, Az, Bz, ns, delta, f"the invariant manifold's {what}", max_cond)
     KA, KB = K[:, :ns], K[:, ns:]
-    Ar = A11 + A12 @ KA  # A11 - A12 A22^-1 A21 (continuous), A11 + A12 (I - A22)^-1 A21 (discrete)
-    Br = B1 + A12 @ KB  # B1 - A12 A22^-1 B2, B1 + A12 (I - A22)^-1 B2
-    Cr = C1 + C2 @ KA  # C1 - C2 A22^-1 A21, C1 + C2 (I - A22)^-1 A21
-    Dr = D + C2 @ KB  # D - C2 A22^-1 B2, D + C2 (I - A22)^-1 B2
+    # z_f = KA x_s + KB u; quasi-steady: KA = -A22^-1 A21, KB = -A22^-1 B2 (continuous) or
+    # (I - A22)^-1 A21, (I - A22)^-1 B2 (discrete)
+    Ar = A11 + A12 @ KA
+    Br = B1 + A12 @ KB
+    Cr = C1 + C2 @ KA
+    Dr = D + C2 @ KB
     # the full state on the manifold: x = T^-1 [x_s; KA x_s + KB u]
     lift = Tinv @ np.vstack([np.eye(ns), KA])
     lift_u = Tinv @ np.vstack([np.zeros((ns, B.shape[1])), KB])
@@ -385,6 +495,7 @@ def residualize(
         n_unstable=0,
         cond=cond,
         timescale=_timescale(A, Ar, A22, sample_time(sys)),
+        manifold=manifold,
     )
 
 
@@ -525,8 +636,7 @@ def suggest_fast(sys: control.StateSpace, n_fast: int | None = None) -> FastSugg
         raise OptionError(f"n_fast={n_fast!r} must be an integer in 1..{n - 1}")
     elif splits_pair(n - int(n_fast)):
         raise OptionError(
-            f"n_fast={n_fast} splits the complex pair {poles[n - n_fast]:.6g}; "
-            f"use {n_fast - 1} or {n_fast + 1}"
+            f"n_fast={n_fast} splits the complex pair {poles[n - n_fast]:.6g}; use {n_fast - 1} or {n_fast + 1}"
         )
     n_fast = int(n_fast)
     split = n - n_fast

@@ -27,17 +27,18 @@ import math
 import re
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 import numpy as np
 
-from reduction import Reduction, balanced_reduction, compare, residualize, suggest_fast
+from reduction import Manifold, Reduction, balanced_reduction, compare, residualize, suggest_fast
 from reduction.compare import Comparison
 from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, progress
 from sysid.errors import OptionError
 from sysid.models import IdentifiedModel, load_model, save_model
 
 METHODS = ("spa", "bt", "bt-dc", "qss")
+MANIFOLDS = get_args(Manifold)
 
 EXAMPLE = """examples:
   sysid reduce servo.json --method spa --fast xf,vf -o servo_r4.json
@@ -46,6 +47,7 @@ EXAMPLE = """examples:
   sysid reduce vcc.json --method bt-dc --order 5 --t-final 600 --json -o vcc_bt5.json
   sysid reduce servo_cylinder --method spa --split R2 -o servo_r2.json      (a plant, linearised)
   sysid reduce vapor_compression --method spa --split SP6 --dt 1 -o vcc_sp6.json   (discrete time)
+  sysid reduce vapor_compression --method spa --split SP6 --manifold invariant -o vcc_sp6i.json
   sysid reduce swashplate_pump --method qss --split pressure --duration 2 -o pump_qss.json
 """
 
@@ -80,6 +82,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--slow", metavar="A,B", help="spa: the kept states, when --coord makes the default ambiguous")
     p.add_argument(
         "--max-cond", type=float, default=1e10, help="spa on a model file: largest accepted cond(A22) (default 1e10)"
+    )
+    p.add_argument(
+        "--manifold",
+        choices=MANIFOLDS,
+        default="quasi-steady",
+        help="spa: the slow manifold of the fast coordinates: quasi-steady (dx_f/dt = 0, the classical "
+        "reduction), corrected (one Riccati step further, O(epsilon^2)) or invariant (the exact slow manifold: "
+        "the full model's slow poles)",
     )
     p.add_argument(
         "--keep-unstable",
@@ -158,7 +168,11 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
     if args.method == "qss" or plant_only:
         what = "--method qss" if args.method == "qss" else ", ".join(plant_only)
         raise OptionError(f"{what} needs a plant as SOURCE (sysid plants lists them), not a model file")
-    spa_only = [o for o, v in (("--coord", args.coord), ("--slow", args.slow)) if v]
+    spa_only = [
+        o
+        for o, v in (("--coord", args.coord), ("--slow", args.slow), ("--manifold", args.manifold != "quasi-steady"))
+        if v
+    ]
     if args.keep_unstable and args.method == "spa":
         raise OptionError("--keep-unstable only applies to bt and bt-dc")
     if args.method == "spa":
@@ -175,7 +189,7 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
             fast = list(sug.fast)
             extra["suggested_fast"] = {"fast": list(sug.fast), "gap": sug.gap}
         slow = _names(args.slow, "--slow") if args.slow else None
-        red = residualize(sys, fast, coordinates=coords, slow=slow, max_cond=args.max_cond)
+        red = residualize(sys, fast, coordinates=coords, slow=slow, max_cond=args.max_cond, manifold=args.manifold)
     else:
         if spa_only or args.fast is not None:
             given = spa_only + (["--fast"] if args.fast is not None else [])
@@ -204,6 +218,8 @@ def _reduce_plant(args: argparse.Namespace, plant: Any) -> tuple[Any, dict[str, 
         raise OptionError(f"--duration {args.duration} must be a positive number of seconds")
     coords = dict(parse_coord(c) for c in args.coord) if args.coord else None
     if args.method in ("bt", "bt-dc"):
+        if args.manifold != "quasi-steady":
+            raise OptionError(f"--manifold only applies to spa; {args.method} takes --order R")
         given = [o for o, v in (("--split", args.split), ("--fast", args.fast), ("--coord", args.coord)) if v]
         if given or args.slow:
             given = given or ["--slow"]
@@ -227,7 +243,14 @@ def _reduce_plant(args: argparse.Namespace, plant: Any) -> tuple[Any, dict[str, 
     if args.order is not None and not (1 <= args.order < plant.nx):
         raise OptionError(f"--order {args.order} must be in 1..{plant.nx - 1} for {args.method} ({plant.nx} states)")
     pr = reduce_plant(
-        plant, method=args.method, split=args.split, fast=fast, order=args.order, coordinates=coords, dt=args.dt
+        plant,
+        method=args.method,
+        split=args.split,
+        fast=fast,
+        order=args.order,
+        coordinates=coords,
+        dt=args.dt,
+        manifold=args.manifold,
     )
     if args.order is not None:
         extra["suggested_fast"] = {"fast": list(pr.reduction.removed), "gap": None}
@@ -340,6 +363,7 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
     print(f"removed: {', '.join(red.removed) or '-'}")
     if red.method == "spa" and red.timescale is not None:
         ts = red.timescale
+        print(f"manifold: {red.manifold}")
         print(
             f"time scales: slowest fast mode {ts.fast_rate:.4g} rad/s, "
             f"fastest slow mode {ts.slow_rate:.4g} rad/s, "

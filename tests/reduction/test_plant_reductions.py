@@ -15,7 +15,7 @@ from plants.rig import Excitation, excitation_signal
 from plants.servo_cylinder import ServoCylinder, ServoCylinderParams
 from reduction import compare, freqresp
 from reduction.plants import discretize, plant_splits, qss_plant, reduce_plant
-from sysid.errors import OptionError
+from sysid.errors import OptionError, SolverError
 
 HZ = 2.0 * math.pi
 
@@ -85,8 +85,9 @@ def test_vcc_step_errors_against_the_papers_bounds(vcc):
     < 20 % on every output (the paper's bounds). Measured (%, SH, Pe, Pc, T_air_e, T_air_c):
     SP6 19.3, 13.9, 7.6, 4.3, 4.2; SP5* 18.4, 13.5, 10.0, 3.8, 22.3; walls-only 247, 45, 28, 368, 19.
     SP6 meets the 20 % bound; on Pe both 5-6 state models err 13-14 %, above the paper's 10 %: the
-    refrigerant mode that SP removes (1.9 s, the slowest of the boundary layer) carries part of the
-    pressure's response in this R134a model, whose time scales are separated only by epsilon = 0.29."""
+    quasi-steady manifold's slow poles are O(epsilon) off in this R134a model, whose time scales are
+    separated only by epsilon = 0.29; the corrected and invariant manifolds meet the bound
+    (test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds)."""
     p, _, reds, cmps = vcc
     j = p.input_names.index("N")
     out = p.output_names
@@ -99,6 +100,39 @@ def test_vcc_step_errors_against_the_papers_bounds(vcc):
     # walls-only fails by an order of magnitude on the superheat and the evaporator air
     assert ew[out.index("SH")] > 200.0 and ew[out.index("T_air_e")] > 300.0
     assert reds["SP6"].reduction.timescale.epsilon == pytest.approx(0.287, abs=0.005)
+
+
+def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
+    """The quasi-steady reduction's 13.9 % on Pe is its O(epsilon) error in the slow poles, not the
+    boundary layer: its response leads the full model's and the error peaks 4 s after the step, not
+    at the first sample. The corrected manifold (one Riccati step, O(epsilon^2)) and the invariant one
+    (the full model's six slowest poles exactly) keep the same six physical states and meet the
+    paper's bounds. Measured (%, SH, Pe, Pc, T_air_e, T_air_c): corrected 5.2, 3.4, 7.5, 2.3, 2.7;
+    invariant 4.4, 2.9, 7.4, 1.8, 2.8."""
+    p, op, reds, cmps = vcc
+    j = p.input_names.index("N")
+    out = p.output_names
+    k = out.index("Pe")
+    c = cmps["SP6"]
+    e_t = np.abs(c.y_step[:, k, j] - c.yr_step[:, k, j])
+    assert 3.0 <= c.t[1 + int(np.argmax(e_t[1:]))] <= 6.0 and e_t[1] < 0.7 * e_t[1:].max()
+    full_poles = np.linalg.eigvals(np.asarray(reds["SP6"].full.A))
+    slowest = np.sort_complex(full_poles[np.argsort(np.abs(full_poles))][:6])
+    for m, worst_pe in (("corrected", 4.0), ("invariant", 3.5)):
+        r = reduce_plant(p, method="spa", split="SP6", op=op, manifold=m)
+        assert r.sys.state_labels == reds["SP6"].sys.state_labels
+        e = step_errors_after_the_step(compare(r.full, r.sys, t_final=300.0, n_samples=301), j)
+        assert e[k] < worst_pe and np.all(e < 10.0), dict(zip(out, e, strict=True))
+        if m == "invariant":
+            np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(np.asarray(r.sys.A))), slowest, rtol=1e-9)
+    # SP5* is not a two-time-scale split: its "fast" desuperheater wall (-0.090 1/s) is slower than
+    # the kept pair (-0.12 +/- 0.07j), so there is no invariant manifold to continue, and the
+    # corrected step makes the condenser air worse (41 % against 22 %)
+    with pytest.raises(SolverError, match="holds a mode slower than a kept one"):
+        reduce_plant(p, method="spa", split="SP5*", op=op, manifold="invariant")
+    r5 = reduce_plant(p, method="spa", split="SP5*", op=op, manifold="corrected")
+    e5 = step_errors_after_the_step(compare(r5.full, r5.sys, t_final=300.0, n_samples=301), j)
+    assert e5[out.index("T_air_c")] > 30.0
 
 
 def test_vcc_why_the_walls_only_split_fails(vcc):
@@ -173,6 +207,11 @@ def test_servo_r2_velocity_source_is_valid_to_15_hz_and_the_valve_static_model_i
     assert err["R4"] == pytest.approx(0.007, abs=5e-4)
     assert err["R2"] < 0.10 and err["R2"] == pytest.approx(0.046, abs=5e-4)
     assert err["R3"] > 0.10 and err["R3"] == pytest.approx(0.61, abs=5e-3)
+    # the manifolds that fix the VCC's step error (test_vcc_corrected_and_invariant_manifolds_...) do
+    # not help here: R2 to 15 Hz errs 4.4 % corrected and 17.9 % invariant (4.6 % quasi-steady)
+    r2 = {m: reduce_plant(reds["R2"].plant, method="spa", split="R2", manifold=m) for m in ("corrected", "invariant")}
+    e2 = {m: compare(r.full, r.sys, omega=BAND).max_rel_error(BAND[-1]) for m, r in r2.items()}
+    assert e2["corrected"] == pytest.approx(0.0435, abs=1e-3) and e2["invariant"] == pytest.approx(0.179, abs=2e-3)
     assert reds["R2"].sys.state_labels == ["x", "xv"] and reds["R3"].sys.state_labels == ["x", "v", "pL"]
     poles = np.sort(np.linalg.eigvals(np.asarray(reds["R2"].sys.A)).real)
     np.testing.assert_allclose(poles, [-154.0, -0.0038], rtol=2e-3)  # PLANTS.md: -154, -0.0038
@@ -449,6 +488,26 @@ def test_cli_discrete_plant_reduction_keeps_dt(capsys, tmp_path):
     assert m.dt == 1.0 and m.state_names == ("Le1", "Twe1", "Twe2", "Twc1", "Twc2", "Twc3")
 
 
+def test_cli_invariant_manifold_keeps_the_full_models_slow_poles(capsys, tmp_path):
+    import json
+
+    from sysid.models import load_model
+
+    out = tmp_path / "sp6i.json"
+    argv = ["reduce", "vapor_compression", "--method", "spa", "--split", "SP6", "--manifold", "invariant"]
+    code, stdout, err = run_cli(capsys, [*argv, "--json", "-o", out])
+    assert code == 0, err
+    d = json.loads(stdout)
+    assert d["reduction"]["manifold"] == "invariant" and d["reduction"]["order"] == 6
+    m = load_model(out)
+    full = np.linalg.eigvals(np.asarray(get_plant("vapor_compression").linearize().A))
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(np.asarray(m.sys.A))),
+        np.sort_complex(full[np.argsort(np.abs(full))][:6]),
+        rtol=1e-9,
+    )
+
+
 def test_cli_qss_writes_the_linearisation_and_reports_the_nonlinear_comparison(capsys, tmp_path, plant):
     import json
 
@@ -487,6 +546,26 @@ CLI_CASES = [
     ("bad dt", ["servo_cylinder", "--method", "spa", "--split", "R4", "--dt", "-1"], "--dt"),
     ("unknown plant", ["servo_cylindre", "--method", "spa", "--split", "R4"], "neither a model file nor a plant"),
     ("order too large", ["servo_cylinder", "--method", "qss", "--order", "6"], r"1\.\.5"),
+    (
+        "manifold with qss",
+        ["swashplate_pump", "--method", "qss", "--split", "pressure", "--manifold", "corrected"],
+        "quasi-steady manifold only",
+    ),
+    (
+        "manifold with bt",
+        ["servo_cylinder", "--method", "bt", "--order", "3", "--manifold", "invariant"],
+        "--manifold only applies to spa; bt takes --order R",
+    ),
+    (
+        "no invariant manifold",
+        ["vapor_compression", "--method", "spa", "--split", "SP5*", "--manifold", "invariant"],
+        "holds a mode slower than a kept one",
+    ),
+    (
+        "unknown manifold",
+        ["servo_cylinder", "--method", "spa", "--split", "R4", "--manifold", "exact"],
+        "invalid choice",
+    ),
 ]
 
 

@@ -108,6 +108,21 @@ def test_coordinates_on_the_command_line(capsys, files, mk):
     np.testing.assert_allclose(freqresp(red.sys, w), freqresp(ref, w), rtol=1e-12)  # JSON keeps repr precision
 
 
+@pytest.mark.parametrize("source", ["servo.json", "servo_d.json"])
+def test_spa_manifold_on_the_command_line(capsys, files, source):
+    out = files / "inv.json"
+    argv = ["reduce", files / source, "--method", "spa", "--fast", "xf", "--manifold", "invariant", "--json", "-o", out]
+    code, stdout, _ = run(capsys, argv)
+    assert code == 0 and json.loads(stdout)["reduction"]["manifold"] == "invariant"
+    full, red = load_model(files / source), load_model(out)
+    assert red.state_names == ("x", "v", "xv") and red.dt == full.dt
+    p = np.linalg.eigvals(np.asarray(full.sys.A))
+    slow = p[np.argsort(np.abs(p - 1.0) if full.dt else np.abs(p))][:3]  # all but the flapper
+    np.testing.assert_allclose(
+        np.sort_complex(np.linalg.eigvals(np.asarray(red.sys.A))), np.sort_complex(slow), rtol=1e-9
+    )
+
+
 @pytest.mark.parametrize("method, order", [("bt", 2), ("bt-dc", 3)])
 def test_balanced_methods_and_json(capsys, files, method, order):
     out = files / "r.json"
@@ -188,6 +203,12 @@ CASES = [
     ("no order or fast", ["{d}/servo.json", "--method", "bt"], "one of the arguments"),
     ("unknown method", ["{d}/servo.json", "--method", "pod", "--order", "2"], "invalid choice"),
     ("t-final", ["{d}/servo.json", "--method", "bt", "--order", "2", "--t-final", "-1"], "--t-final"),
+    ("manifold with bt", ["{d}/servo.json", "--method", "bt", "--order", "2", "--manifold", "invariant"], "only apply"),
+    (
+        "no invariant manifold",
+        ["{d}/servo.json", "--method", "spa", "--fast", "v", "--manifold", "invariant"],
+        "time scales are not separated",
+    ),
 ]
 
 

@@ -289,6 +289,99 @@ def test_badly_conditioned_fast_block_reports_its_condition_number():
     assert residualize(sys, ["f1", "f2"], max_cond=1e14).cond > 1e12
 
 
+# ---------------------------------------------------------------------------------------------
+# the corrected and invariant slow manifolds
+# ---------------------------------------------------------------------------------------------
+def two_time_scale(seed, eps, ns=3, nf=3, m=2, p=2):
+    """``[[A11, A12], [A21/eps, A22/eps]]``: slow rates about 1, fast ones about 1/eps (A22 Hurwitz)."""
+    rng = np.random.default_rng(seed)
+    A11 = rng.standard_normal((ns, ns)) - 2.0 * np.eye(ns)
+    A22 = rng.standard_normal((nf, nf))
+    A22 -= (max(np.linalg.eigvals(A22).real) + 1.0) * np.eye(nf)
+    A = np.block([[A11, rng.standard_normal((ns, nf))], [rng.standard_normal((nf, ns)) / eps, A22 / eps]])
+    B = np.vstack([rng.standard_normal((ns, m)), rng.standard_normal((nf, m)) / eps])
+    names = [f"s{i}" for i in range(ns)] + [f"f{i}" for i in range(nf)]
+    sys = statespace(A, B, rng.standard_normal((p, ns + nf)), rng.standard_normal((p, m)), 0, state_names=names)
+    return sys, names[ns:]
+
+
+def slow_pole_error(red, sys, ns):
+    """Largest distance of the reduced poles from the full model's ``ns`` slowest, relative to their size."""
+    full = np.linalg.eigvals(np.asarray(sys.A))
+    slow = full[np.argsort(np.abs(np.log(full)) if red.sys.dt else np.abs(full))][:ns]
+    got = np.linalg.eigvals(np.asarray(red.sys.A))
+    return max(float(np.min(np.abs(slow - g)) / np.abs(slow).min()) for g in got)
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+@pytest.mark.parametrize("seed", range(6))
+def test_the_invariant_manifold_keeps_the_slow_poles_and_every_manifold_the_steady_state(mk, seed, discrete):
+    sys, fast = two_time_scale(seed, 0.05)
+    if discrete:
+        sys = mk.discretize(sys, 0.02)
+    reds = {m: residualize(sys, fast, manifold=m) for m in ("quasi-steady", "corrected", "invariant")}
+    # the exact slow manifold: the reduced poles are the full model's three slowest
+    assert slow_pole_error(reds["invariant"], sys, 3) < 1e-9
+    # ... which the quasi-steady reduction misses by O(epsilon), the corrected one by O(epsilon^2)
+    errs = [slow_pole_error(reds[m], sys, 3) for m in ("quasi-steady", "corrected")]
+    assert errs[1] < errs[0] and errs[0] > 1e-4
+    A, B = np.asarray(sys.A), np.asarray(sys.B)
+    x_ss = np.linalg.solve((np.eye(6) if discrete else 0) - A, B)  # steady state per unit input
+    for m, r in reds.items():
+        assert r.manifold == m and r.sys.state_labels == sys.state_labels[:3] and r.sys.dt == sys.dt
+        Ar, Br = np.asarray(r.sys.A), np.asarray(r.sys.B)
+        # the kept states' steady state, the lift's full state and the DC gain are exact on all three
+        xr_ss = np.linalg.solve((np.eye(3) if discrete else 0) - Ar, Br)
+        np.testing.assert_allclose(xr_ss, x_ss[:3], rtol=1e-8, atol=1e-10 * np.abs(x_ss).max())
+        np.testing.assert_allclose(
+            np.asarray(r.lift) @ xr_ss + np.asarray(r.lift_u), x_ss, rtol=1e-8, atol=1e-10 * np.abs(x_ss).max()
+        )
+        g, gr = (np.real(control.dcgain(s)) for s in (sys, r.sys))
+        np.testing.assert_allclose(gr, g, rtol=1e-8, atol=1e-10 * np.abs(g).max())
+
+
+def test_pole_errors_fall_as_epsilon_and_epsilon_squared(mk):
+    # halving epsilon halves the quasi-steady pole error and quarters the corrected one
+    # ([1] sec. 2.2; the corrected manifold is one fixed-point step of the Riccati equation)
+    e = {}
+    for eps in (0.02, 0.01):
+        sys, fast = two_time_scale(7, eps)
+        e[eps] = [slow_pole_error(residualize(sys, fast, manifold=m), sys, 3) for m in ("quasi-steady", "corrected")]
+    qs, corr = (e[0.02][k] / e[0.01][k] for k in (0, 1))
+    assert 1.7 < qs < 2.3, qs
+    assert 3.4 < corr < 4.6, corr
+
+
+def test_the_corrected_manifold_is_the_zero_derivative_manifold(mk):
+    """Continuous time: ``d^2 x_f/dt^2 = A_f (A x + B u) = 0`` (Gear et al.): the residualisation in
+    the coordinates ``q = A_f x`` (the fast states' rates), an independent route to the same model."""
+    sys, fast = two_time_scale(3, 0.1)
+    A = np.asarray(sys.A)
+    names = list(sys.state_labels)
+    coords = {}
+    for f in fast:
+        row = A[names.index(f)]
+        order = [f] + [n for n in names if n != f]  # the coordinate stands in for its own state
+        coords[f"r_{f}"] = {n: float(row[names.index(n)]) for n in order}
+    zdp = residualize(sys, list(coords), coordinates=coords)
+    corr = residualize(sys, fast, manifold="corrected")
+    for m in ("A", "B", "C", "D"):
+        a, b = np.asarray(getattr(corr.sys, m)), np.asarray(getattr(zdp.sys, m))
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.abs(b).max())
+
+
+def test_the_invariant_manifold_refuses_a_fast_set_holding_a_slow_mode(mk):
+    # residualising the load velocity of the servo-like chain (5 rad/s) under the spool (150 rad/s):
+    # the quasi-steady reduction runs (and reports epsilon > 1); the invariant one refuses
+    sys = mk.servo_like()
+    assert residualize(sys, ["v"]).timescale.epsilon > 1
+    with pytest.raises(SolverError, match="not separated; use the quasi-steady or corrected manifold"):
+        residualize(sys, ["v"], manifold="invariant")
+    # the valid split: the flapper is fast, and its invariant manifold keeps the three slow poles
+    red = residualize(sys, ["xf"], manifold="invariant")
+    assert slow_pole_error(red, sys, 3) < 1e-9
+
+
 BAD = [
     (
         "not a StateSpace",
@@ -375,6 +468,7 @@ BAD = [
         "not a change of coordinates",
     ),
     ("max_cond", lambda s: residualize(s, ["xf"], max_cond=0.5), OptionError, "max_cond"),
+    ("manifold", lambda s: residualize(s, ["xf"], manifold="exact"), OptionError, "unknown manifold 'exact'"),
     (
         "participation defective",
         lambda s: participation_factors(
