@@ -13,7 +13,7 @@ import pytest
 from plants import get_plant
 from plants.rig import Excitation, excitation_signal
 from plants.servo_cylinder import ServoCylinder, ServoCylinderParams
-from reduction import compare, freqresp
+from reduction import compare, freqresp, residualize
 from reduction.plants import discretize, plant_splits, qss_plant, reduce_plant
 from sysid.errors import OptionError, SolverError
 
@@ -133,6 +133,31 @@ def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
     r5 = reduce_plant(p, method="spa", split="SP5*", op=op, manifold="corrected")
     e5 = step_errors_after_the_step(compare(r5.full, r5.sys, t_final=300.0, n_samples=301), j)
     assert e5[out.index("T_air_c")] > 30.0
+
+
+def test_vcc_no_five_state_physical_split_meets_the_papers_bounds(vcc):
+    """11 -> 5 keeping physical states: Le1 and four walls, each of the six slow states dropped in
+    turn, on every manifold. None meets both bounds on the compressor step (Pe < 10 %, every
+    output < 20 %). Each removes a mode that is slower than a kept one (epsilon 0.6 for Twe1, 1.3 to
+    200 for the others), so none has an invariant manifold, and the nearest miss is PLANTS.md's SP5*
+    (quasi-steady: Pe 13.5 %, T_air_c 22 %; corrected: Pe 4.4 %, T_air_c 41 %)."""
+    p, op, reds, _ = vcc
+    j = p.input_names.index("N")
+    k = p.output_names.index("Pe")
+    full = reds["SP6"].full
+    fast6 = list(reds["SP6"].reduction.removed)
+    met = []
+    for drop in reds["SP6"].reduction.kept:
+        for m in ("quasi-steady", "corrected", "invariant"):
+            try:
+                r = residualize(full, [*fast6, drop], manifold=m)
+            except SolverError:
+                assert m == "invariant"
+                continue
+            e = step_errors_after_the_step(compare(full, r.sys, t_final=300.0, n_samples=301), j)
+            if e[k] < 10.0 and np.all(e < 20.0):
+                met.append((drop, m))
+    assert met == []
 
 
 def test_vcc_why_the_walls_only_split_fails(vcc):
