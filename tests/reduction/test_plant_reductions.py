@@ -146,18 +146,18 @@ def test_vcc_no_five_state_physical_split_meets_the_papers_bounds(vcc):
     k = p.output_names.index("Pe")
     full = reds["SP6"].full
     fast6 = list(reds["SP6"].reduction.removed)
-    met = []
+    met, refused = [], []
     for drop in reds["SP6"].reduction.kept:
         for m in ("quasi-steady", "corrected", "invariant"):
             try:
                 r = residualize(full, [*fast6, drop], manifold=m)
             except SolverError:
-                assert m == "invariant"
+                refused.append((drop, m))
                 continue
             e = step_errors_after_the_step(compare(full, r.sys, t_final=300.0, n_samples=301), j)
             if e[k] < 10.0 and np.all(e < 20.0):
                 met.append((drop, m))
-    assert met == []
+    assert met == [] and refused == [(s, "invariant") for s in reds["SP6"].reduction.kept]
 
 
 def test_vcc_why_the_walls_only_split_fails(vcc):
