@@ -1,6 +1,7 @@
 """Step 3: reduction of the plant's linearisation — singular perturbation on physical states
-(the plant's recommended split) beside balanced residualisation to the same order — and the
-frequency responses of full, reduced and identified models.
+(the plant's recommended split, on its quasi-steady and, where it exists, its invariant slow
+manifold) beside balanced residualisation to the same order — and the frequency responses of
+full, reduced and identified models.
 """
 
 from __future__ import annotations
@@ -83,6 +84,15 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
                "error_bound": bt.error_bound,
                "poles": _poles(bt.sys), **_figures(cmp_bt, w_max)},
     }
+    # the same split on its invariant slow manifold (the full model's slow poles exactly), where
+    # the time scales allow one (reduction.singular_perturbation)
+    try:
+        spi = reduction.residualize(full, split.fast, coordinates=coords or None, manifold="invariant")
+    except SolverError as e:
+        report["sp_invariant"] = {"available": False, "reason": str(e)}
+    else:
+        cmp_i = reduction.compare(full_s, _scaled(spi.sys, su, sy), omega=grid)
+        report["sp_invariant"] = {"available": True, "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
     ctx.models["sp"] = sp  # type: ignore[assignment]
     ctx.models["bt"] = bt  # type: ignore[assignment]
     hsv = np.asarray(bt.hsv, dtype=float)

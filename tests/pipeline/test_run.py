@@ -46,6 +46,10 @@ def test_report_holds_every_section(quick_run):
     red = pump["reduction"]
     assert red["sp"]["kept"] == ["i", "theta", "omega"] and red["sp"]["n_reduced"] == 3
     assert red["bt"]["n_reduced"] == 3 and len(red["hsv"]) == 4
+    # the invariant manifold keeps the full model's three slowest poles
+    full = sorted(abs(complex(p["re"], p["im"])) for p in red["poles_full"])[:3]
+    inv = sorted(abs(complex(p["re"], p["im"])) for p in red["sp_invariant"]["poles"])
+    assert red["sp_invariant"]["available"] and np.allclose(inv, full, rtol=1e-9)
     assert pump["estimation"]["ekf"]["nees"]["dof"] == 4
     cl = pump["closed_loop"]
     assert cl["loop"]["controlled"] == "theta"
