@@ -182,7 +182,10 @@ def test_vcc_why_the_walls_only_split_fails(vcc):
 
 
 def test_vcc_nonlinear_qss_steps_and_prbs(vcc):
-    """The nonlinear quasi-steady-state plants: the same step bounds, and the article's PRBS fits."""
+    """The nonlinear quasi-steady-state plants: the step within the all-output 20 % bound (Pe 14.1 %,
+    above the paper's 10 %, as the linear quasi-steady reduction), and the article's PRBS fits. The
+    bounds are not met on the PRBS (max errors 25, 15, 31, 4, 5 % of the range on SH, Pe, Pc,
+    T_air_e, T_air_c over 300 s): the nonlinear plant has the quasi-steady manifold only."""
     p, op, _, _ = vcc
     N = 300
     U = np.tile(op.u, (N, 1))
