@@ -26,30 +26,31 @@ are ``O(epsilon)`` from the full model's slow poles (``manifold="quasi-steady"``
 reduction). Two refinements keep the same states and the exact steady state:
 
 * ``manifold="invariant"``: the exact slow manifold, the invariant subspace ``x_f = K x_s`` of the
-  unforced model, from the nonsymmetric Riccati equation
+  unforced model's ``ns`` slowest modes (``ns`` kept states), which solves the nonsymmetric
+  Riccati equation
 
-      ``R(K) = A21 + A22 K - K A11 - K A12 K = 0``      (Kokotovic [5]_; the same in discrete time),
+      ``R(K) = A21 + A22 K - K A11 - K A12 K = 0``      (Kokotovic [5]_; the same in discrete time).
 
-  solved by Newton's method from the quasi-steady ``K`` (each step a Sylvester equation,
-  ``(A22 - K A12) dK - dK (A11 + A12 K) = -R(K)``). The reduced poles are then *exactly* the
-  full model's slow poles, ``eig(A11 + A12 K)``; with a constant input the manifold is
+  It is computed from an ordered real Schur form (the subspace as a graph over the kept states)
+  and polished by a Newton step on ``R``. The reduced poles are then the full model's ``ns``
+  slowest poles, ``eig(A11 + A12 K)``, to rounding; with a constant input the manifold is
   ``x_f = K x_s + L u``, ``(delta I - A22 + K A12) L = B2 - K B1``, which is invariant too, so the
   steady state stays exact. What is left out is only the boundary layer (the fast transient off
-  the manifold).
-* ``manifold="corrected"``: one fixed-point step of the same equation from the quasi-steady
-  manifold, ``[K1, L1] = (delta I - A22 + K0 A12)^-1 [A21 - K0 (A11 - delta I), B2 - K0 B1]``
-  (the iteration of [5]_), with ``delta = 0`` (continuous) or ``1`` (discrete); the quasi-steady
-  manifold is the same step from ``K = 0``. In continuous time it is the manifold of
-  ``d^2 x_f / dt^2 = 0`` (the zero-derivative principle of Gear et al. [4]_, one order above
+  the manifold). It needs a gap between the ``ns``-th and ``(ns+1)``-th slowest rates (no complex
+  pair across the cut) and kept states that parametrise the slow modes; else :class:`SolverError`.
+* ``manifold="corrected"``: one semi-implicit fixed-point step of the same equation from the
+  quasi-steady manifold, ``[K1, L1] = (delta I - A22 + K0 A12)^-1 [A21 - K0 (A11 - delta I),
+  B2 - K0 B1]``, with ``delta = 0`` (continuous) or ``1`` (discrete); the quasi-steady manifold
+  is the same step from ``K = 0``. In continuous time it is the manifold of ``d^2 x_f / dt^2 = 0``
+  under a constant input (the zero-derivative principle of Gear et al. [4]_, one order above
   ``dx_f/dt = 0``); its poles are ``O(epsilon^2)`` from the full model's.
 
 Neither is better everywhere. On the vapour-compression SP6 split (``epsilon = 0.29``) the
 quasi-steady reduction errs 13.9 % of the range on the evaporator pressure after a compressor
 step, the corrected one 3.4 % and the invariant one 2.9 %; on the servo-cylinder's R2 frequency
 response to 15 Hz the order reverses: 4.6 % quasi-steady, 4.4 % corrected, 17.9 % invariant
-(``tests/reduction/test_plant_reductions.py``). The
-invariant manifold exists only when every fast mode is faster than every kept one; else
-:class:`SolverError`. The nonlinear :mod:`reduction.qss` has the quasi-steady manifold only.
+(``tests/reduction/test_plant_reductions.py``). The nonlinear :mod:`reduction.qss` has the
+quasi-steady manifold only.
 
 A fast *coordinate* may be a linear combination of states, such as the flow-mismatch velocity
 ``eta = v - c xv`` of a servo-cylinder (PLANTS.md sec. 1, R2): the change of coordinates
@@ -114,8 +115,6 @@ CArray = NDArray[np.complex128]
 
 #: which manifold the fast coordinates are put on (module docstring)
 Manifold = Literal["quasi-steady", "corrected", "invariant"]
-#: Newton iterations allowed for the invariant manifold (quadratic convergence: 3-6 are typical)
-MAX_NEWTON = 50
 
 
 # ---------------------------------------------------------------------------------------------
@@ -144,7 +143,8 @@ class TimeScale:
     slow_poles : ndarray of complex, shape (nr,)
         Poles of the reduced model (s-plane, or z-plane for a discrete model).
     fast_poles : ndarray of complex, shape (nf,)
-        Eigenvalues of ``A22`` (the boundary layer).
+        Eigenvalues of ``A22`` (the boundary layer); on the invariant manifold those of the exact
+        boundary layer ``A22 - K A12``, the full model's fast poles.
     full_poles : ndarray of complex, shape (nx,)
     slow_rate : float
         Fastest slow rate [rad/s] (0 when every slow pole is an integrator).
@@ -290,44 +290,53 @@ def _manifold_step(
     return _balanced_solve(M, R, what, max_cond)
 
 
-def _invariant_manifold(Az: Array, ns: int, K0: Array, dt: float, fast: list[str]) -> Array:
-    """The invariant slow subspace ``z_f = K x_s`` of ``Az``: ``R(K) = A21 + A22 K - K A11 - K A12 K = 0``.
+def _invariant_manifold(Az: Array, ns: int, dt: float, slow: list[str], max_cond: float) -> Array:
+    """The invariant subspace ``z_f = K x_s`` of the ``ns`` slowest modes of ``Az``: ``R(K) = 0``.
 
-    Newton's method from the quasi-steady ``K0`` ([5]_), each step the Sylvester equation
-    ``(A22 - K A12) dK - dK (A11 + A12 K) = -R(K)``, in diagonally balanced coordinates (the
-    residual test is then free of the physical units). The root found must continue the
-    quasi-steady manifold: every pole of ``A11 + A12 K`` slower than every pole of
-    ``A22 - K A12`` (together they are the poles of ``Az``), else :class:`SolverError`.
+    Computed from an ordered real Schur form ``Az = Q T Q^T`` whose leading ``ns`` columns span the
+    slowest modes (rates below the geometric mean of the ``ns``-th and ``(ns+1)``-th slowest):
+    ``K = Q21 Q11^-1`` (the subspace as a graph over the kept coordinates), then one Newton step
+    on ``R(K)``, ``(A22 - K A12) dK - dK (A11 + A12 K) = -R(K)``, to polish it (Kokotovic [5]_).
+    All in diagonally balanced coordinates, so that physical units do not decide the condition
+    numbers. :class:`SolverError` when the ``ns``-th and ``(ns+1)``-th slowest rates are equal (a
+    tie or a complex pair across the cut: no ``ns``-dimensional slow subspace) or when the kept
+    states do not parametrise the subspace (``cond(Q11) > max_cond``: the fast set holds a slow
+    mode, or a kept state none).
     """
-    s = state_scaling(Az)
-    Ab = Az * (s[None, :] / s[:, None])  # diag(1/s) Az diag(s)
-    ss, sf = s[:ns], s[ns:]
-    K = K0 * (ss[None, :] / sf[:, None])  # the same manifold in balanced coordinates
+    sc = state_scaling(Az)
+    Ab = Az * (sc[None, :] / sc[:, None])  # diag(1/sc) Az diag(sc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rates = np.sort(mode_rates(np.linalg.eigvals(Ab), dt))
+    r_in, r_out = float(rates[ns - 1]), float(rates[ns])
+    if not r_out > r_in * (1.0 + 1e-9):
+        raise SolverError(
+            f"the full model's {ns} slowest mode{'s' if ns > 1 else ''} are not separated from the next (both "
+            f"rates {r_in:.4g} rad/s: "
+            f"a complex pair or a tie across the cut), so it has no {ns}-state slow invariant manifold; use the "
+            f"quasi-steady or corrected manifold, or keep {ns - 1} or {ns + 1} states"
+        )
+    thr = math.sqrt(r_in * r_out) if r_in > 0.0 else 0.5 * r_out
+
+    def slow_mode(re: float, im: float) -> bool:
+        with np.errstate(divide="ignore"):
+            return bool(mode_rates(np.array([complex(re, im)]), dt)[0] < thr)
+
+    _, Q, sdim = scipy.linalg.schur(Ab, output="real", sort=slow_mode)
+    Q11, Q21 = Q[:ns, :sdim], Q[ns:, :sdim]
+    with np.errstate(all="ignore"):
+        cond = float(np.linalg.cond(Q11)) if sdim == ns else math.inf
+    if not math.isfinite(cond) or cond > max_cond:
+        raise SolverError(
+            f"the kept states {slow} do not parametrise the full model's {ns} slowest modes (condition number "
+            f"{cond:.3g} > {max_cond:.3g}): the fast set holds one of those modes; use the quasi-steady or "
+            "corrected manifold, or other fast states"
+        )
+    K = np.linalg.solve(Q11.T, Q21.T).T
     A11, A12, A21, A22 = Ab[:ns, :ns], Ab[:ns, ns:], Ab[ns:, :ns], Ab[ns:, ns:]
-    scale = float(np.linalg.norm(Ab, 1))
-    res = math.inf
-    for _ in range(MAX_NEWTON):
-        R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
-        res = float(np.linalg.norm(R, 1)) / (scale * (1.0 + float(np.linalg.norm(K, 1))) ** 2)
-        if not math.isfinite(res):
-            break
-        if res <= 64.0 * np.finfo(float).eps:
-            slow = mode_rates(np.linalg.eigvals(A11 + A12 @ K), dt)
-            fast_r = mode_rates(np.linalg.eigvals(A22 - K @ A12), dt)
-            if slow.max() < fast_r.min():
-                return K * (sf[:, None] / ss[None, :])
-            raise SolverError(
-                f"the invariant manifold of the fast set {fast} holds a mode slower than a kept one "
-                f"(rates {fast_r.min():.3g} <= {slow.max():.3g} rad/s): the time scales are not "
-                "separated; use the quasi-steady or corrected manifold, or other fast states"
-            )
-        with np.errstate(all="ignore"):
-            K = K + scipy.linalg.solve_sylvester(A22 - K @ A12, -(A11 + A12 @ K), -R)
-    raise SolverError(
-        f"the invariant manifold of the fast set {fast} did not converge in {MAX_NEWTON} Newton steps "
-        f"(relative residual {res:.3g}): the time scales are not separated; use the quasi-steady "
-        "or corrected manifold, or other fast states"
-    )
+    R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
+    K = K + scipy.linalg.solve_sylvester(A22 - K @ A12, -(A11 + A12 @ K), -R)
+    ss, sf = sc[:ns], sc[ns:]
+    return K * (sf[:, None] / ss[None, :])
 
 
 def residualize(
@@ -358,7 +367,8 @@ def residualize(
     max_cond : float
         Largest condition number accepted for ``A22`` (continuous) or ``I - A22`` (discrete),
         after diagonal balancing; above it the fast set holds a slow or integrating mode and
-        :class:`OptionError` is raised. ``1e10`` leaves about six significant digits.
+        :class:`OptionError` is raised. ``1e10`` leaves about six significant digits. The same
+        bound applies to the slow subspace's basis on the kept states (``"invariant"``).
     manifold : {"quasi-steady", "corrected", "invariant"}
         Where the fast coordinates are put (module docstring): the classical quasi-steady
         manifold (``dx_f/dt = 0``), its first-order correction, or the exact invariant slow
@@ -381,8 +391,9 @@ def residualize(
         coordinates that do not complete a coordinate system with the slow states, a singular
         or badly conditioned ``A22`` / ``I - A22``, or an unknown ``manifold``.
     SolverError
-        ``manifold="invariant"`` when the Riccati equation has no solution that continues the
-        quasi-steady manifold (the fast set's modes are not all faster than the kept ones).
+        ``manifold="invariant"`` when the full model has no slow invariant subspace of the kept
+        dimension (a complex pair or a tie across the cut) or the kept states do not parametrise
+        it (the fast set holds one of the slow modes).
 
     Examples
     --------
@@ -465,12 +476,13 @@ def residualize(
     # M = I - A22 (z_f[k+1] = z_f[k])  [1, sec. 2.1]; PLANTS.md sec. 0: the step from KA = 0
     what = "I - A22 (discrete time)" if discrete else "A22"
     K, cond = _manifold_step(np.zeros((nf, ns)), Az, Bz, ns, delta, f"{what} of the fast set {list(fast_t)}", max_cond)
+    step_what = "I - A22 + K A12" if discrete else "-A22 + K A12"
     if manifold == "corrected":
-        K, _ = _manifold_step(K[:, :ns], Az, Bz, ns, delta, f"the corrected manifold's {what}", max_cond)
+        K, _ = _manifold_step(K[:, :ns], Az, Bz, ns, delta, f"{step_what} (corrected manifold)", max_cond)
     elif manifold == "invariant":
-        KA_inv = _invariant_manifold(Az, ns, K[:, :ns], sample_time(sys), list(fast_t))
+        KA_inv = _invariant_manifold(Az, ns, sample_time(sys), list(slow_t), max_cond)
         # a fixed point: the step returns KA_inv and the input part of the invariant manifold
-        K, _ = _manifold_step(KA_inv, Az, Bz, ns, delta, f"the invariant manifold's {what}", max_cond)
+        K, _ = _manifold_step(KA_inv, Az, Bz, ns, delta, f"{step_what} (invariant manifold)", max_cond)
     KA, KB = K[:, :ns], K[:, ns:]
     # z_f = KA x_s + KB u; quasi-steady: KA = -A22^-1 A21, KB = -A22^-1 B2 (continuous) or
     # (I - A22)^-1 A21, (I - A22)^-1 B2 (discrete)
@@ -494,7 +506,9 @@ def residualize(
         restrict=readonly(T[:ns]),
         n_unstable=0,
         cond=cond,
-        timescale=_timescale(A, Ar, A22, sample_time(sys)),
+        # the boundary layer: A22 with the slow coordinates frozen; on the invariant manifold the
+        # exact one, A22 - K A12, whose poles are the full model's fast poles
+        timescale=_timescale(A, Ar, A22 - KA @ A12 if manifold == "invariant" else A22, sample_time(sys)),
         manifold=manifold,
     )
 

@@ -193,7 +193,8 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
     else:
         if spa_only or args.fast is not None:
             given = spa_only + (["--fast"] if args.fast is not None else [])
-            raise OptionError(f"{', '.join(given)} only apply to --method spa; {args.method} takes --order R")
+            verb = "applies" if len(given) == 1 else "apply"
+            raise OptionError(f"{', '.join(given)} only {verb} to --method spa; {args.method} takes --order R")
         red = balanced_reduction(
             sys,
             args.order,

@@ -118,17 +118,17 @@ def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
     assert 3.0 <= c.t[1 + int(np.argmax(e_t[1:]))] <= 6.0 and e_t[1] < 0.7 * e_t[1:].max()
     full_poles = np.linalg.eigvals(np.asarray(reds["SP6"].full.A))
     slowest = np.sort_complex(full_poles[np.argsort(np.abs(full_poles))][:6])
-    for m, worst_pe in (("corrected", 4.0), ("invariant", 3.5)):
+    for m, pe in (("corrected", 3.4), ("invariant", 2.9)):
         r = reduce_plant(p, method="spa", split="SP6", op=op, manifold=m)
         assert r.sys.state_labels == reds["SP6"].sys.state_labels
         e = step_errors_after_the_step(compare(r.full, r.sys, t_final=300.0, n_samples=301), j)
-        assert e[k] < worst_pe and np.all(e < 10.0), dict(zip(out, e, strict=True))
+        assert e[k] == pytest.approx(pe, abs=0.1) and np.all(e < 10.0), dict(zip(out, e, strict=True))
         if m == "invariant":
             np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(np.asarray(r.sys.A))), slowest, rtol=1e-9)
     # SP5* is not a two-time-scale split: its "fast" desuperheater wall (-0.090 1/s) is slower than
-    # the kept pair (-0.12 +/- 0.07j), so there is no invariant manifold to continue, and the
-    # corrected step makes the condenser air worse (41 % against 22 %)
-    with pytest.raises(SolverError, match="holds a mode slower than a kept one"):
+    # the kept pair (-0.12 +/- 0.07j), and five states would cut that pair, so there is no 5-state
+    # invariant manifold; the corrected step makes the condenser air worse (41 % against 22 %)
+    with pytest.raises(SolverError, match="a complex pair or a tie across the cut"):
         reduce_plant(p, method="spa", split="SP5*", op=op, manifold="invariant")
     r5 = reduce_plant(p, method="spa", split="SP5*", op=op, manifold="corrected")
     e5 = step_errors_after_the_step(compare(r5.full, r5.sys, t_final=300.0, n_samples=301), j)
@@ -138,9 +138,10 @@ def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
 def test_vcc_no_five_state_physical_split_meets_the_papers_bounds(vcc):
     """11 -> 5 keeping physical states: Le1 and four walls, each of the six slow states dropped in
     turn, on every manifold. None meets both bounds on the compressor step (Pe < 10 %, every
-    output < 20 %). Each removes a mode that is slower than a kept one (epsilon 0.6 for Twe1, 1.3 to
-    200 for the others), so none has an invariant manifold, and the nearest miss is PLANTS.md's SP5*
-    (quasi-steady: Pe 13.5 %, T_air_c 22 %; corrected: Pe 4.4 %, T_air_c 41 %)."""
+    output < 20 %). None has an invariant manifold (five states would cut the -0.122 +/- 0.069j
+    pair of the six slow poles), each removes a mode slower than a kept one (epsilon 0.6 for
+    Twe1, 1.3 to 200 for the others), and the nearest miss is PLANTS.md's SP5* (quasi-steady:
+    Pe 13.5 %, T_air_c 22 %; corrected: Pe 4.4 %, T_air_c 41 %)."""
     p, op, reds, _ = vcc
     j = p.input_names.index("N")
     k = p.output_names.index("Pe")
@@ -587,7 +588,7 @@ CLI_CASES = [
     (
         "no invariant manifold",
         ["vapor_compression", "--method", "spa", "--split", "SP5*", "--manifold", "invariant"],
-        "holds a mode slower than a kept one",
+        "no 5-state slow invariant manifold",
     ),
     (
         "unknown manifold",

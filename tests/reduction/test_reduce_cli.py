@@ -179,8 +179,8 @@ CASES = [
     ),
     ("unstable without split", ["{d}/integ.json", "--method", "bt", "--order", "2"], "--keep-unstable"),
     ("singular A22", ["{d}/integ.json", "--method", "spa", "--fast", "p"], "singular"),
-    ("fast with bt", ["{d}/servo.json", "--method", "bt", "--fast", "xf"], "only apply to --method spa"),
-    ("coord with bt", ["{d}/servo.json", "--method", "bt", "--order", "2", "--coord", "e=v"], "only apply"),
+    ("fast with bt", ["{d}/servo.json", "--method", "bt", "--fast", "xf"], "--fast only applies to --method spa"),
+    ("coord with bt", ["{d}/servo.json", "--method", "bt", "--order", "2", "--coord", "e=v"], "--coord only applies"),
     (
         "coord without fast",
         ["{d}/servo.json", "--method", "spa", "--order", "2", "--coord", "e=v"],
@@ -203,11 +203,15 @@ CASES = [
     ("no order or fast", ["{d}/servo.json", "--method", "bt"], "one of the arguments"),
     ("unknown method", ["{d}/servo.json", "--method", "pod", "--order", "2"], "invalid choice"),
     ("t-final", ["{d}/servo.json", "--method", "bt", "--order", "2", "--t-final", "-1"], "--t-final"),
-    ("manifold with bt", ["{d}/servo.json", "--method", "bt", "--order", "2", "--manifold", "invariant"], "only apply"),
+    (
+        "manifold with bt",
+        ["{d}/servo.json", "--method", "bt", "--order", "2", "--manifold", "invariant"],
+        "--manifold only applies",
+    ),
     (
         "no invariant manifold",
         ["{d}/servo.json", "--method", "spa", "--fast", "v", "--manifold", "invariant"],
-        "time scales are not separated",
+        "do not parametrise the full model's 3 slowest modes",
     ),
 ]
 

@@ -340,6 +340,51 @@ def test_the_invariant_manifold_keeps_the_slow_poles_and_every_manifold_the_stea
         np.testing.assert_allclose(gr, g, rtol=1e-8, atol=1e-10 * np.abs(g).max())
 
 
+@pytest.mark.parametrize("discrete", [False, True])
+def test_the_invariant_manifold_of_weakly_separated_models(mk, discrete):
+    """epsilon = 0.3: wherever the full model's three slowest rates are below the other three (no
+    complex pair across the cut), the invariant manifold is found, and it is invariant:
+    ``A lift = lift A_r`` (the unforced full model stays on it), an independent check."""
+    found = 0
+    for seed in range(40):
+        sys, fast = two_time_scale(seed, 0.3)
+        if discrete:
+            sys = mk.discretize(sys, 0.05)
+        p = np.linalg.eigvals(np.asarray(sys.A))
+        rates = np.sort(np.abs(np.log(p)) / 0.05 if discrete else np.abs(p))
+        if not rates[2] < rates[3] * (1 - 1e-6):
+            with pytest.raises(SolverError, match="not separated from the next"):
+                residualize(sys, fast, manifold="invariant")
+            continue
+        red = residualize(sys, fast, manifold="invariant")
+        A, L, Ar = np.asarray(sys.A), np.asarray(red.lift), np.asarray(red.sys.A)
+        np.testing.assert_allclose(A @ L, L @ Ar, atol=1e-9 * np.abs(A).max() * np.abs(L).max())
+        assert slow_pole_error(red, sys, 3) < 1e-9
+        found += 1
+    assert found >= 20  # the others cut a complex pair (measured: 21 of 40 have the gap, in both time bases)
+
+
+def test_the_invariant_manifold_with_integrators_and_coordinates():
+    """The plants' own splits: the quarter car's R4 (a fast coordinate, eta = (vs - vu) - c xv, and a
+    kept integrator-like creep mode), the rotary vane's (an integrating angle), the servo's R2
+    (coordinate) and R4: the reduced poles are the full model's slowest, and the manifold invariant."""
+    from plants import get_plant
+
+    cases = (("quarter_car", "R4"), ("rotary_vane", None), ("servo_cylinder", "R2"), ("servo_cylinder", "R4"))
+    for name, split in cases:
+        plant = get_plant(name)
+        G = plant.linearize()
+        sp = plant.split(split)
+        red = residualize(G, sp.fast, coordinates=plant.fast_coordinates(split) or None, manifold="invariant")
+        A, L, Ar = np.asarray(G.A), np.asarray(red.lift), np.asarray(red.sys.A)
+        scale = np.abs(A @ L).max()
+        np.testing.assert_allclose(A @ L, L @ Ar, atol=1e-9 * scale, err_msg=name)
+        p = np.linalg.eigvals(A)
+        slow = np.sort_complex(p[np.argsort(np.abs(p))][: red.order])
+        got = np.sort_complex(np.linalg.eigvals(Ar))
+        np.testing.assert_allclose(got, slow, rtol=1e-8, atol=1e-9 * np.abs(p).max(), err_msg=name)
+
+
 def test_pole_errors_fall_as_epsilon_and_epsilon_squared(mk):
     # halving epsilon halves the quasi-steady pole error and quarters the corrected one
     # ([1] sec. 2.2; the corrected manifold is one fixed-point step of the Riccati equation)
@@ -372,11 +417,15 @@ def test_the_corrected_manifold_is_the_zero_derivative_manifold(mk):
 
 def test_the_invariant_manifold_refuses_a_fast_set_holding_a_slow_mode(mk):
     # residualising the load velocity of the servo-like chain (5 rad/s) under the spool (150 rad/s):
-    # the quasi-steady reduction runs (and reports epsilon > 1); the invariant one refuses
+    # the quasi-steady reduction runs (and reports epsilon > 1); the invariant one refuses, since the
+    # three slowest modes (load pair and spool) do not involve the flapper, which it would keep
     sys = mk.servo_like()
     assert residualize(sys, ["v"]).timescale.epsilon > 1
-    with pytest.raises(SolverError, match="not separated; use the quasi-steady or corrected manifold"):
+    with pytest.raises(SolverError, match=r"\['x', 'xv', 'xf'\] do not parametrise the full model's 3 slowest"):
         residualize(sys, ["v"], manifold="invariant")
+    # one state would cut the load's complex pair: no 1-state slow invariant manifold
+    with pytest.raises(SolverError, match="1 slowest mode are not separated from the next"):
+        residualize(sys, ["v", "xv", "xf"], manifold="invariant")
     # the valid split: the flapper is fast, and its invariant manifold keeps the three slow poles
     red = residualize(sys, ["xf"], manifold="invariant")
     assert slow_pole_error(red, sys, 3) < 1e-9
