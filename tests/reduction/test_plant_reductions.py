@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+import control
 import numpy as np
 import pytest
 
@@ -186,7 +187,10 @@ def test_vcc_nonlinear_qss_steps_and_prbs(vcc):
     """The nonlinear quasi-steady-state plants: the step within the all-output 20 % bound (Pe 14.1 %,
     above the paper's 10 %, as the linear quasi-steady reduction), and the article's PRBS fits. The
     bounds are not met on the PRBS (max errors 25, 15, 31, 4, 5 % of the range on SH, Pe, Pc,
-    T_air_e, T_air_c over 300 s): the nonlinear plant has the quasi-steady manifold only."""
+    T_air_e, T_air_c over 300 s), and no 6-state singular perturbation could meet them there: on
+    the same PRBS even the linear invariant SP6 (exact slow poles, only the boundary layer left
+    out) errs 24 % of the range on Pc against the linear 11-state model, since every valve and fan
+    switch excites the refrigerant modes the split removes."""
     p, op, _, _ = vcc
     N = 300
     U = np.tile(op.u, (N, 1))
@@ -213,6 +217,15 @@ def test_vcc_nonlinear_qss_steps_and_prbs(vcc):
     fit = 100.0 * (1.0 - nrmse_fit(Yp, Yq))
     # the article's 5th-order PRBS fits were 59-87 % (PLANTS.md sec. 4): measured 71, 80, 68, 95, 92 %
     assert np.all(fit > 59.0), dict(zip(p.output_names, fit, strict=True))
+    # the boundary layer on this PRBS: linear 11-state against linear invariant SP6, sampled
+    dU = Up - op.u
+    Gd = discretize(p.linearize(op), rd.dt)
+    Y11, Y6 = (
+        np.asarray(control.forced_response(s, U=dU.T, T=rd.dt * np.arange(len(dU))).outputs).T
+        for s in (Gd, reduce_plant(p, method="spa", split="SP6", op=op, dt=rd.dt, manifold="invariant").sys)
+    )
+    e_bl = 100.0 * np.abs(Y11 - Y6).max(axis=0) / np.ptp(Yp, axis=0)
+    assert e_bl[p.output_names.index("Pc")] > 20.0, e_bl
 
 
 # ---------------------------------------------------------------------------------------------
