@@ -24,6 +24,8 @@ def layout_of(ctx: PlantRun) -> PlantLayout:
         panels.append("hsv")
     if "bode" in s:
         panels.append("bode")
+    if "steps" in s:
+        panels.append("steps")
     if "curves" in s:
         panels.append("curves")
     val = s.get("validation", {})
@@ -82,6 +84,16 @@ def _log_plant(rec: Recorder, ctx: PlantRun, summary: str) -> None:
         rec.plot2d(f"{p}/bode/magnitude", mag, xlabel="frequency [rad/s]", ylabel="magnitude [dB]", logx=True,
                    title=label)
         rec.plot2d(f"{p}/bode/phase", ph, xlabel="frequency [rad/s]", ylabel="phase [deg]", logx=True, title=label)
+    if "steps" in s:
+        st = s["steps"]
+        roles = iter(("split1", "split2", "split3"))
+        curves = [
+            Curve(st["t"], y, name, role="full" if name == "full" else "reduced" if name == st["default"]
+                  else "invariant" if name.endswith(" invariant") else next(roles, name))
+            for name, y in st["y"].items()
+        ]
+        rec.plot2d(f"{p}/reduction/steps", curves, xlabel="time [s]", ylabel=f"{st['output']} [{st['unit']}]",
+                   title=f"step of {st['step']:.3g} {st['input_unit']} in {st['input']}: full and the splits")
     if "curves" in s:
         for kind, c in s["curves"].items():
             rec.plot2d(f"{p}/curves/{kind}", _curve_plot(c), xlabel=c["xlabel"], ylabel=c["ylabel"],

@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import control
 import numpy as np
 
 import reduction
 from plants.pi_groups import nondimensionalize
-from sysid.errors import SolverError
+from reduction.plants import plant_splits
+from sysid.errors import OptionError, SolverError
 from sysid.models import statespace
 from sysid.pipeline.context import PlantRun
 from sysid.pipeline.identify import excited_inputs
@@ -86,6 +88,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     }
     # the same split on its invariant slow manifold (the full model's slow poles exactly), where
     # the time scales allow one (reduction.singular_perturbation)
+    spi = None
     try:
         spi = reduction.residualize(full, split.fast, coordinates=coords or None, manifold="invariant")
     except SolverError as e:
@@ -93,6 +96,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     else:
         cmp_i = reduction.compare(full_s, _scaled(spi.sys, su, sy), omega=grid)
         report["sp_invariant"] = {"available": True, "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
+    ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, spi, float(su[0]), float(cmp_sp.t[-1]))
     ctx.models["sp"] = sp  # type: ignore[assignment]
     ctx.models["bt"] = bt  # type: ignore[assignment]
     hsv = np.asarray(bt.hsv, dtype=float)
@@ -113,6 +117,33 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         G["identified"] = reduction.freqresp(ident.sys, w)[:, 0, 0]
     ctx.signals["bode"] = {"w": w, "G": G, "input": ins[0], "output": plant.output_names[0]}
     return report
+
+
+def _split_steps(ctx: PlantRun, full: Any, op: Any, default: str, invariant: Any, step: float,
+                 t_final: float) -> dict[str, Any]:
+    """Step of the first excited input (one typical variation, ``step``) on the first output: the
+    full linearisation, every named split of the plant on its quasi-steady manifold, and the default
+    split on its invariant one (PLANTS.md's splits side by side: e.g. the superheat jump that makes
+    the vapour-compression walls-only split fail)."""
+    t = np.linspace(0.0, t_final, 400)
+    u = np.zeros((full.ninputs, t.size))
+    u[0] = step
+    models: dict[str, Any] = {}
+    for name, sp in plant_splits(ctx.plant, op).items():
+        try:
+            models[name] = reduction.residualize(full, sp.fast, coordinates=sp.coordinates or None,
+                                                 slow=sp.slow or None).sys
+        except (OptionError, SolverError) as e:  # a split that does not residualise here: say so
+            ctx.note("INFO", f"split {name} not shown in the step plot: {e}")
+    if invariant is not None:
+        models[f"{default} invariant"] = invariant.sys
+    y = {"full": np.asarray(control.forced_response(full, T=t, U=u).outputs)[0]}
+    for name, m in models.items():
+        y[name] = np.asarray(control.forced_response(m, T=t, U=u).outputs)[0]
+    plant = ctx.plant
+    return {"t": t, "y": y, "default": default, "input": full.input_labels[0], "output": full.output_labels[0],
+            "unit": plant.output_units[0], "input_unit": plant.input_units[plant.index("input", full.input_labels[0])],
+            "step": step}
 
 
 def _poles(sys: Any) -> list[dict[str, float]]:

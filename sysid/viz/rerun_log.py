@@ -18,6 +18,7 @@ Entity layout of a workbench record (``PLANT`` is the plant name)::
     /PLANT/residuals/plot                   residual auto/cross-correlation with 99 % bounds (2D)
     /PLANT/hsv                              Hankel singular values (bar chart)
     /PLANT/bode/{magnitude,phase}           full vs reduced vs identified (2D)
+    /PLANT/reduction/steps                  step of the full model and of each split (2D)
     /PLANT/curves/{friction,leakage}        data, fitted curve and 95 % band (2D)
     /PLANT/estimation/STATE/{true,estimate} filter estimate with a +/-1 sigma band
     /PLANT/closed_loop/NAME/{reference,plant,model}
@@ -60,6 +61,10 @@ PALETTE: dict[str, tuple[int, int, int]] = {
     "reduced": (214, 39, 40),
     "full": (235, 235, 235),
     "bt": (148, 103, 189),
+    "invariant": (23, 190, 207),
+    "split1": (188, 189, 34),
+    "split2": (227, 119, 194),
+    "split3": (140, 86, 75),
     "identified": (255, 127, 14),
     "plant": (31, 119, 180),
     "model": (255, 127, 14),
@@ -133,6 +138,8 @@ def workbench_blueprint(plants: Sequence[PlantLayout]) -> rrb.Blueprint:
         if "bode" in p.panels:
             views.append(_plot_view("Bode magnitude", f"/{p.name}/bode/magnitude"))
             views.append(_plot_view("Bode phase", f"/{p.name}/bode/phase"))
+        if "steps" in p.panels:
+            views.append(_plot_view("reduced models: step", f"/{p.name}/reduction/steps"))
         if "curves" in p.panels:
             views.append(_plot_view("friction", f"/{p.name}/curves/friction"))
             views.append(_plot_view("leakage", f"/{p.name}/curves/leakage"))

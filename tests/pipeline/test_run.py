@@ -76,6 +76,10 @@ def test_record_matches_the_report(quick_run, rrd_reader):
     hsv = np.asarray(report["plants"]["swashplate_pump"]["reduction"]["hsv"])
     bars = data["/swashplate_pump/hsv"]["BarChart:values"]
     np.testing.assert_allclose(bars, 20 * np.log10(hsv / hsv[0]), rtol=1e-6)
+    # the step plot of the reduced models: the full model and the pump's two splits (PLANTS.md: the
+    # pressure one valid, pressure and current not), the default on its invariant manifold too
+    steps = {k.rsplit("/", 1)[1] for k in data if k.startswith("/swashplate_pump/reduction/steps/")}
+    assert {"full", "pressure", "pressure_current", "pressure_invariant"} <= steps, steps
     # the closed-loop view holds the plant's and the model's responses
     assert "/swashplate_pump/closed_loop/theta/plant" in data and "/swashplate_pump/closed_loop/theta/model" in data
     # every report line of the run log is in the record's text log
