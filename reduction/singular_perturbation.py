@@ -308,13 +308,18 @@ def _invariant_manifold(Az: Array, ns: int, dt: float, slow: list[str], max_cond
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = np.sort(mode_rates(np.linalg.eigvals(Ab), dt))
     r_in, r_out = float(rates[ns - 1]), float(rates[ns])
-    if not r_out > r_in * (1.0 + 1e-9):
-        raise SolverError(
-            f"the full model's {ns} slowest mode{'s' if ns > 1 else ''} are not separated from the next (both "
-            f"rates {r_in:.4g} rad/s: "
-            f"a complex pair or a tie across the cut), so it has no {ns}-state slow invariant manifold; use the "
-            f"quasi-steady or corrected manifold, or keep {ns - 1} or {ns + 1} states"
+
+    def no_gap() -> SolverError:
+        modes = f"{ns} slowest modes are" if ns > 1 else "slowest mode is"
+        keep = f"{ns - 1} or {ns + 1}" if ns > 1 else "2"
+        return SolverError(
+            f"the full model's {modes} not separated from the next (both rates {r_in:.4g} rad/s: a complex pair "
+            f"or a tie across the cut), so it has no {ns}-state slow invariant manifold; use the quasi-steady or "
+            f"corrected manifold, or keep {keep} states"
         )
+
+    if not r_out > r_in * (1.0 + 1e-9):
+        raise no_gap()
     thr = math.sqrt(r_in * r_out) if r_in > 0.0 else 0.5 * r_out
 
     def slow_mode(re: float, im: float) -> bool:
@@ -322,9 +327,11 @@ def _invariant_manifold(Az: Array, ns: int, dt: float, slow: list[str], max_cond
             return bool(mode_rates(np.array([complex(re, im)]), dt)[0] < thr)
 
     _, Q, sdim = scipy.linalg.schur(Ab, output="real", sort=slow_mode)
-    Q11, Q21 = Q[:ns, :sdim], Q[ns:, :sdim]
+    if sdim != ns:  # the Schur form's eigenvalues fell otherwise than eigvals' (a gap at rounding level)
+        raise no_gap()
+    Q11, Q21 = Q[:ns, :ns], Q[ns:, :ns]
     with np.errstate(all="ignore"):
-        cond = float(np.linalg.cond(Q11)) if sdim == ns else math.inf
+        cond = float(np.linalg.cond(Q11))
     if not math.isfinite(cond) or cond > max_cond:
         raise SolverError(
             f"the kept states {slow} do not parametrise the full model's {ns} slowest modes (condition number "
@@ -333,8 +340,15 @@ def _invariant_manifold(Az: Array, ns: int, dt: float, slow: list[str], max_cond
         )
     K = np.linalg.solve(Q11.T, Q21.T).T
     A11, A12, A21, A22 = Ab[:ns, :ns], Ab[:ns, ns:], Ab[ns:, :ns], Ab[ns:, ns:]
-    R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
-    K = K + scipy.linalg.solve_sylvester(A22 - K @ A12, -(A11 + A12 @ K), -R)
+
+    def residual(K: Array) -> Array:
+        return A21 + A22 @ K - K @ A11 - K @ A12 @ K
+
+    R = residual(K)
+    with np.errstate(all="ignore"):
+        Kn = K + scipy.linalg.solve_sylvester(A22 - K @ A12, -(A11 + A12 @ K), -R)
+    if np.all(np.isfinite(Kn)) and np.linalg.norm(residual(Kn), 1) < np.linalg.norm(R, 1):
+        K = Kn  # the polish is kept only where it improves (a weak gap makes the Sylvester step ill-conditioned)
     ss, sf = sc[:ns], sc[ns:]
     return K * (sf[:, None] / ss[None, :])
 

@@ -424,7 +424,7 @@ def test_the_invariant_manifold_refuses_a_fast_set_holding_a_slow_mode(mk):
     with pytest.raises(SolverError, match=r"\['x', 'xv', 'xf'\] do not parametrise the full model's 3 slowest"):
         residualize(sys, ["v"], manifold="invariant")
     # one state would cut the load's complex pair: no 1-state slow invariant manifold
-    with pytest.raises(SolverError, match="1 slowest mode are not separated from the next"):
+    with pytest.raises(SolverError, match="slowest mode is not separated from the next.*keep 2 states"):
         residualize(sys, ["v", "xv", "xf"], manifold="invariant")
     # the valid split: the flapper is fast, and its invariant manifold keeps the three slow poles
     red = residualize(sys, ["xf"], manifold="invariant")
