@@ -506,10 +506,9 @@ _ENTRY_SIG = void(
 )
 
 
-@njit(_ENTRY_SIG, cache=True)
 def _qss_run(
     f, hout, Xin, U, p, z0, S, Z, Cf, rk, rg, xscale, uscale, tol, max_iter, mode, dt, nsub, Xs, Y, info
-):  # pragma: no cover
+):  # pragma: no cover - compiled by _compiled_run
     """The compiled reduced plant: integrate it (``mode = 0``) or walk a trajectory (``mode = 1``).
 
     ``mode = 0``: classical RK4 (Hairer, Norsett & Wanner, *Solving ODE I*, Table 1.2, as in
@@ -724,6 +723,18 @@ def _qss_run(
 # ---------------------------------------------------------------------------------------------
 # Python solver (any parent plant; analytic Jacobians where the plant has them)
 # ---------------------------------------------------------------------------------------------
+
+@functools.cache
+def _compiled_run() -> Any:
+    """:func:`_qss_run` compiled for :data:`_ENTRY_SIG` on first use, not at import.
+
+    The explicit signature gives one machine-code version for every parent kernel (a first-class
+    function argument); compiled eagerly, it cost every process that imports :mod:`reduction`
+    about 15 s on a cold numba cache, though only the compiled QSS path needs it.
+    """
+    return njit(_ENTRY_SIG, cache=True)(_qss_run)
+
+
 class _PySolver:
     """The chord Newton of the module docstring on ``plant.rhs``, with a warm-start memory.
 
@@ -1375,7 +1386,8 @@ class QSSPlant(Plant):
             Y = np.empty((N, self.ny))
             info = np.zeros(4, dtype=np.int64)
             z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
-            _qss_run(f, h, Xs, U, self._p, z0, *self._spec.arrays(), self.tol, self.max_iter, 1, 0.0, 1, X, Y, info)
+            run = _compiled_run()
+            run(f, h, Xs, U, self._p, z0, *self._spec.arrays(), self.tol, self.max_iter, 1, 0.0, 1, X, Y, info)
             if info[0] != _OK:
                 k = int(info[1])
                 raise _failure(self.parent, self._spec, int(info[0]), Xs[k], U[k])
@@ -1536,7 +1548,7 @@ class QSSPlant(Plant):
         Xs = np.full((N + 1, self.nx), np.nan)
         info = np.zeros(4, dtype=np.int64)
         z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
-        _qss_run(
+        _compiled_run()(
             f, f, np.ascontiguousarray(x0).reshape(1, -1), np.ascontiguousarray(U), self._p, z0,
             *self._spec.arrays(), self.tol, self.max_iter, 0, float(dt), nsub, Xs, np.empty((0, self.ny)), info,
         )  # fmt: skip
