@@ -95,7 +95,8 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         report["sp_invariant"] = {"available": False, "reason": str(e)}
     else:
         cmp_i = reduction.compare(full_s, _scaled(spi.sys, su, sy), omega=grid)
-        report["sp_invariant"] = {"available": True, "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
+        report["sp_invariant"] = {"available": True, "n_full": full.nstates, "n_reduced": spi.order,
+                                  "kept": list(spi.kept), "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
     ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, spi, float(su[0]), float(cmp_sp.t[-1]))
     ctx.models["sp"] = sp  # type: ignore[assignment]
     ctx.models["bt"] = bt  # type: ignore[assignment]
