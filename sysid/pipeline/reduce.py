@@ -138,9 +138,9 @@ def _split_steps(ctx: PlantRun, full: Any, op: Any, default: str, invariant: Any
             ctx.note("INFO", f"split {name} not shown in the step plot: {e}")
     if invariant is not None:
         models[f"{default} invariant"] = invariant.sys
-    y = {"full": np.asarray(control.forced_response(full, T=t, U=u).outputs)[0]}
+    y = {"full": np.asarray(control.forced_response(full, T=t, U=u, squeeze=False).outputs)[0]}
     for name, m in models.items():
-        y[name] = np.asarray(control.forced_response(m, T=t, U=u).outputs)[0]
+        y[name] = np.asarray(control.forced_response(m, T=t, U=u, squeeze=False).outputs)[0]
     plant = ctx.plant
     return {"t": t, "y": y, "default": default, "input": full.input_labels[0], "output": full.output_labels[0],
             "unit": plant.output_units[0], "input_unit": plant.input_units[plant.index("input", full.input_labels[0])],
