@@ -720,10 +720,6 @@ def _qss_run(
     info[3] = int(mem[2])
 
 
-# ---------------------------------------------------------------------------------------------
-# Python solver (any parent plant; analytic Jacobians where the plant has them)
-# ---------------------------------------------------------------------------------------------
-
 @functools.cache
 def _compiled_run() -> Any:
     """:func:`_qss_run` compiled for :data:`_ENTRY_SIG` on first use, not at import.
@@ -735,6 +731,9 @@ def _compiled_run() -> Any:
     return njit(_ENTRY_SIG, cache=True)(_qss_run)
 
 
+# ---------------------------------------------------------------------------------------------
+# Python solver (any parent plant; analytic Jacobians where the plant has them)
+# ---------------------------------------------------------------------------------------------
 class _PySolver:
     """The chord Newton of the module docstring on ``plant.rhs``, with a warm-start memory.
 

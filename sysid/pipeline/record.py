@@ -92,8 +92,10 @@ def _log_plant(rec: Recorder, ctx: PlantRun, summary: str) -> None:
                   else "invariant" if name.endswith(" invariant") else next(roles, name))
             for name, y in st["y"].items()
         ]
-        rec.plot2d(f"{p}/reduction/steps", curves, xlabel="time [s]", ylabel=f"{st['output']} [{st['unit']}]",
-                   title=f"step of {st['step']:.3g} {st['input_unit']} in {st['input']}: full and the splits")
+        unit = "" if st["input_unit"] in ("", "1") else f" {st['input_unit']}"
+        rec.plot2d(f"{p}/reduction/steps", curves, xlabel="time [s]",
+                   ylabel=f"change in {st['output']} [{st['unit'] or '1'}]",
+                   title=f"step of {st['step']:.3g}{unit} in {st['input']}: full and the splits")
     if "curves" in s:
         for kind, c in s["curves"].items():
             rec.plot2d(f"{p}/curves/{kind}", _curve_plot(c), xlabel=c["xlabel"], ylabel=c["ylabel"],

@@ -97,7 +97,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         cmp_i = reduction.compare(full_s, _scaled(spi.sys, su, sy), omega=grid)
         report["sp_invariant"] = {"available": True, "n_full": full.nstates, "n_reduced": spi.order,
                                   "kept": list(spi.kept), "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
-    ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, spi, float(su[0]), float(cmp_sp.t[-1]))
+    ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, sp, spi, float(su[0]), float(cmp_sp.t[-1]))
     ctx.models["sp"] = sp  # type: ignore[assignment]
     ctx.models["bt"] = bt  # type: ignore[assignment]
     hsv = np.asarray(bt.hsv, dtype=float)
@@ -120,22 +120,25 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     return report
 
 
-def _split_steps(ctx: PlantRun, full: Any, op: Any, default: str, invariant: Any, step: float,
+def _split_steps(ctx: PlantRun, full: Any, op: Any, default: str, reduced: Any, invariant: Any, step: float,
                  t_final: float) -> dict[str, Any]:
     """Step of the first excited input (one typical variation, ``step``) on the first output: the
-    full linearisation, every named split of the plant on its quasi-steady manifold, and the default
-    split on its invariant one (PLANTS.md's splits side by side: e.g. the superheat jump that makes
-    the vapour-compression walls-only split fail)."""
+    full linearisation, the default split (``reduced``, the Bode plot's), every other named split
+    of the plant on its quasi-steady manifold, and the default split on its invariant one
+    (PLANTS.md's splits side by side: e.g. the superheat jump that makes the vapour-compression
+    walls-only split fail). Deviations from the operating point."""
     t = np.linspace(0.0, t_final, 400)
     u = np.zeros((full.ninputs, t.size))
     u[0] = step
-    models: dict[str, Any] = {}
+    models: dict[str, Any] = {default: reduced.sys}
     for name, sp in plant_splits(ctx.plant, op).items():
+        if name == default or set(sp.fast) == set(reduced.removed):
+            continue  # the default split, already shown
         try:
             models[name] = reduction.residualize(full, sp.fast, coordinates=sp.coordinates or None,
                                                  slow=sp.slow or None).sys
         except (OptionError, SolverError) as e:  # a split that does not residualise here: say so
-            ctx.note("INFO", f"split {name} not shown in the step plot: {e}")
+            ctx.note("WARN", f"split {name} left out of the step plot: {e}")
     if invariant is not None:
         models[f"{default} invariant"] = invariant.sys
     y = {"full": np.asarray(control.forced_response(full, T=t, U=u, squeeze=False).outputs)[0]}

@@ -146,6 +146,9 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
                              "within 10 % up to": _valid_to(r.get("bandwidth_10pct")),
                              "H-inf error / H-inf": _num(r["hinf_error_rel"], 4)})
         lines += [_table(rows), ""]
+        inv = red.get("sp_invariant")
+        if isinstance(inv, dict) and not inv.get("available", True):
+            lines += [f"No invariant slow manifold for this split: {inv.get('reason', '')}", ""]
     for section in ("curves", "estimation", "closed_loop"):
         sec = p.get(section)
         if sec:

@@ -49,6 +49,7 @@ def test_report_holds_every_section(quick_run):
     # the invariant manifold keeps the full model's three slowest poles
     full = sorted(abs(complex(p["re"], p["im"])) for p in red["poles_full"])[:3]
     inv = sorted(abs(complex(p["re"], p["im"])) for p in red["sp_invariant"]["poles"])
+    # exact to rounding; 1e-9 leaves the eigensolvers room
     assert red["sp_invariant"]["available"] and np.allclose(inv, full, rtol=1e-9)
     assert pump["estimation"]["ekf"]["nees"]["dof"] == 4
     cl = pump["closed_loop"]

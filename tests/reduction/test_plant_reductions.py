@@ -104,11 +104,12 @@ def test_vcc_step_errors_against_the_papers_bounds(vcc):
 
 
 def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
-    """The quasi-steady reduction's 13.9 % on Pe is its O(epsilon) error in the slow poles, not the
-    boundary layer: its response leads the full model's and the error peaks 4 s after the step, not
-    at the first sample. The corrected manifold (one Riccati step, O(epsilon^2)) and the invariant one
-    (the full model's six slowest poles exactly) keep the same six physical states and meet the
-    paper's bounds. Measured (%, SH, Pe, Pc, T_air_e, T_air_c): corrected 5.2, 3.4, 7.5, 2.3, 2.7;
+    """The quasi-steady reduction's 13.9 % on Pe is mostly its O(epsilon) error in the slow poles:
+    its response leads the full model's and the error peaks 4 s after the step (the first sample
+    carries 59 % of the peak), and the invariant manifold, which leaves out the same boundary layer
+    but has the exact slow poles, errs 2.9 %. The corrected manifold (one Riccati step,
+    O(epsilon^2)) and the invariant one keep the same six physical states and meet the paper's
+    bounds. Measured (%, SH, Pe, Pc, T_air_e, T_air_c): corrected 5.2, 3.4, 7.5, 2.3, 2.7;
     invariant 4.4, 2.9, 7.4, 1.8, 2.8."""
     p, op, reds, cmps = vcc
     j = p.input_names.index("N")
@@ -116,15 +117,17 @@ def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
     k = out.index("Pe")
     c = cmps["SP6"]
     e_t = np.abs(c.y_step[:, k, j] - c.yr_step[:, k, j])
-    assert 3.0 <= c.t[1 + int(np.argmax(e_t[1:]))] <= 6.0 and e_t[1] < 0.7 * e_t[1:].max()
+    # the peak at 4 s (the 1 Hz samples: 3-6 s brackets it), the first sample at 0.59 of it
+    assert 3.0 <= c.t[1 + int(np.argmax(e_t[1:]))] <= 6.0 and e_t[1] < 0.65 * e_t[1:].max()
     full_poles = np.linalg.eigvals(np.asarray(reds["SP6"].full.A))
     slowest = np.sort_complex(full_poles[np.argsort(np.abs(full_poles))][:6])
     for m, pe in (("corrected", 3.4), ("invariant", 2.9)):
         r = reduce_plant(p, method="spa", split="SP6", op=op, manifold=m)
         assert r.sys.state_labels == reds["SP6"].sys.state_labels
         e = step_errors_after_the_step(compare(r.full, r.sys, t_final=300.0, n_samples=301), j)
+        # the figure reported, to its printed digit; every output under half the 20 % bound
         assert e[k] == pytest.approx(pe, abs=0.1) and np.all(e < 10.0), dict(zip(out, e, strict=True))
-        if m == "invariant":
+        if m == "invariant":  # exact to rounding (measured 1e-14); 1e-9 leaves the eigensolver room
             np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(np.asarray(r.sys.A))), slowest, rtol=1e-9)
     # SP5* is not a two-time-scale split: its "fast" desuperheater wall (-0.090 1/s) is slower than
     # the kept pair (-0.12 +/- 0.07j), and five states would cut that pair, so there is no 5-state
@@ -137,12 +140,13 @@ def test_vcc_corrected_and_invariant_manifolds_meet_the_papers_bounds(vcc):
 
 
 def test_vcc_no_five_state_physical_split_meets_the_papers_bounds(vcc):
-    """11 -> 5 keeping physical states: Le1 and four walls, each of the six slow states dropped in
-    turn, on every manifold. None meets both bounds on the compressor step (Pe < 10 %, every
-    output < 20 %). None has an invariant manifold (five states would cut the -0.122 +/- 0.069j
-    pair of the six slow poles), each removes a mode slower than a kept one (epsilon 0.6 for
-    Twe1, 1.3 to 200 for the others), and the nearest miss is PLANTS.md's SP5* (quasi-steady:
-    Pe 13.5 %, T_air_c 22 %; corrected: Pe 4.4 %, T_air_c 41 %)."""
+    """11 -> 5 keeping physical states: five of SP6's six slow states (each dropped in turn), on
+    every manifold. None meets both bounds on the compressor step (Pe < 10 %, every output
+    < 20 %). None has an invariant manifold (five states would cut the -0.122 +/- 0.069j pair of
+    the six slow poles), each removes a mode slower than a kept one (epsilon 0.6 for Twe1, 1.3 to
+    200 for the others), and the nearest misses are PLANTS.md's SP5* (quasi-steady: Pe 13.5 %,
+    T_air_c 22 %; corrected: Pe 4.4 %, T_air_c 41 %) and the split that drops Twc3 instead
+    (quasi-steady: Pe 14.0 %, worst output 20.03 %)."""
     p, op, reds, _ = vcc
     j = p.input_names.index("N")
     k = p.output_names.index("Pe")
@@ -187,10 +191,10 @@ def test_vcc_nonlinear_qss_steps_and_prbs(vcc):
     """The nonlinear quasi-steady-state plants: the step within the all-output 20 % bound (Pe 14.1 %,
     above the paper's 10 %, as the linear quasi-steady reduction), and the article's PRBS fits. The
     bounds are not met on the PRBS (max errors 25, 15, 31, 4, 5 % of the range on SH, Pe, Pc,
-    T_air_e, T_air_c over 300 s), and no 6-state singular perturbation could meet them there: on
-    the same PRBS even the linear invariant SP6 (exact slow poles, only the boundary layer left
-    out) errs 24 % of the range on Pc against the linear 11-state model, since every valve and fan
-    switch excites the refrigerant modes the split removes."""
+    T_air_e, T_air_c over 300 s), and no manifold of SP6 could meet them there: on the same PRBS
+    even the linear invariant SP6 (exact slow poles, only the boundary layer left out) errs 24 %
+    of the range on Pc against the linear 11-state model, since every valve and fan switch
+    excites the refrigerant modes the split removes."""
     p, op, _, _ = vcc
     N = 300
     U = np.tile(op.u, (N, 1))
