@@ -51,7 +51,7 @@ from numpy.typing import ArrayLike, NDArray
 from estimators.consistency import ConsistencyTest, from_statistic, nees_test, warn_if_inconsistent
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
-from sysid.models import IdentifiedModel, scale_states, state_scaling
+from sysid.models import IdentifiedModel, balance
 
 __all__ = [
     "LinearGaussianModel",
@@ -1349,8 +1349,8 @@ def steady_state(model: LinearGaussianModel | IdentifiedModel) -> SteadyState:
     # solved with the states balanced (a diagonal similarity x = T xb, exact): P = T Pb T. States
     # in mixed units (Pa beside m) otherwise leave the solution's small-unit block at rounding
     # level, and the residual test below refused the swashplate pump's linearisation
-    tb = state_scaling(At)
-    Ab, _, Cb = scale_states(tb, At, np.zeros((m.nx, 0)), C)
+    Ab, tb = balance(At)
+    Cb = C * tb[None, :]
     try:
         Pb = scipy.linalg.solve_discrete_are(Ab.T, Cb.T, Qd / np.outer(tb, tb), R)
     except (np.linalg.LinAlgError, ValueError) as exc:

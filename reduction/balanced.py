@@ -66,7 +66,7 @@ from reduction._common import (
     stable_mask,
 )
 from sysid.errors import DimensionError, OptionError, SolverError
-from sysid.models import scale_states, state_scaling, statespace
+from sysid.models import balance, scale_states, state_scaling, statespace
 
 __all__ = [
     "lyapunov_factor",
@@ -351,8 +351,7 @@ def stable_unstable_split(sys: control.StateSpace) -> AdditiveSplit:
     # balance first (a diagonal similarity, exact): LAPACK's ordered Schur form (dgees) does not,
     # and on a physical model (Pa beside rad/s) the unbalanced form put the load emulator's
     # eigenvalues 82 % off on its diagonal. A = S Ab S^-1, Ab = Z T Z^T, so x = S Z W [xs; xu]
-    s = state_scaling(A)
-    Ab = A * (s[None, :] / s[:, None])
+    Ab, s = balance(A)
     T, Z, ns = scipy.linalg.schur(Ab, output="real", sort=select)
     ns = int(ns)
     T11, T12, T22 = T[:ns, :ns], T[:ns, ns:], T[ns:, ns:]

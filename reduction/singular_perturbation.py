@@ -98,7 +98,7 @@ from reduction._common import (
     sample_time,
 )
 from sysid.errors import OptionError, SolverError
-from sysid.models import state_scaling
+from sysid.models import balance
 
 __all__ = [
     "Manifold",
@@ -257,8 +257,7 @@ def _balanced_solve(M: Array, R: Array, what: str, max_cond: float) -> tuple[Arr
     balanced matrix (Parlett-Reinsch scaling), not the raw one, which physical units
     (pressures in Pa beside spool positions in m) can inflate by many orders of magnitude.
     """
-    s = state_scaling(M)
-    Mb = M * (s[None, :] / s[:, None])  # diag(1/s) M diag(s)
+    Mb, s = balance(M)  # diag(1/s) M diag(s)
     with np.errstate(all="ignore"):
         cond = float(np.linalg.cond(Mb))
     if not math.isfinite(cond) or cond > max_cond:
@@ -303,8 +302,7 @@ def _invariant_manifold(Az: Array, ns: int, dt: float, slow: list[str], max_cond
     states do not parametrise the subspace (``cond(Q11) > max_cond``: the fast set holds a slow
     mode, or a kept state none).
     """
-    sc = state_scaling(Az)
-    Ab = Az * (sc[None, :] / sc[:, None])  # diag(1/sc) Az diag(sc)
+    Ab, sc = balance(Az)  # diag(1/sc) Az diag(sc)
     with np.errstate(divide="ignore", invalid="ignore"):
         rates = np.sort(mode_rates(np.linalg.eigvals(Ab), dt))
     r_in, r_out = float(rates[ns - 1]), float(rates[ns])
@@ -566,8 +564,7 @@ def participation_factors(sys: control.StateSpace) -> Participation:
     A = np.asarray(sys.A, dtype=float)
     # p_ki does not change under diagonal scaling of the states (l_ki r_ki is invariant), but the
     # conditioning of the eigenvectors does: work on the diagonally balanced A
-    sc = state_scaling(A)
-    A = A * (1.0 / sc)[:, None] * sc[None, :]
+    A, _ = balance(A)
     lam, vl, vr = scipy.linalg.eig(A, left=True, right=True)
     # scipy: vl[:, i]^H A = lam_i vl[:, i]^H, so the left eigenvector (row) is l_i = vl[:, i]^H
     L = vl.conj().T

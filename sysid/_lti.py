@@ -57,7 +57,7 @@ from sysid.errors import (
     OptionError,
     StabilityWarning,
 )
-from sysid.models import scale_states, state_scaling
+from sysid.models import balance, scale_states, state_scaling
 
 __all__ = [
     "Recursion",
@@ -118,8 +118,7 @@ class Recursion:
         # matrix, such as the observer form of an ARX model whose outputs are in Pa and rad
         # (entries from 1e-3 to 1e8), has Schur diagonals far from its eigenvalues without it
         # (Golub & Van Loan, sec. 7.5.7); F = S Fb S^-1
-        scale = state_scaling(F)
-        Fb = F * (scale[None, :] / scale[:, None])
+        Fb, scale = balance(F)
         self._Fb, self._scale = np.ascontiguousarray(Fb), scale
 
     def _decompose(self) -> tuple[Any, ...]:

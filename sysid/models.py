@@ -41,6 +41,7 @@ __all__ = [
     "minimal_realization",
     "tf_to_ss",
     "state_scaling",
+    "balance",
     "scale_states",
     "save_model",
     "load_model",
@@ -143,12 +144,23 @@ def state_scaling(A: ArrayLike) -> NDArray[np.float64]:
     m and rad/s) is otherwise badly scaled for every eigen-, Schur- and Riccati solver; each
     numerical routine of the workbench that takes such a model works on ``scale_states(...)`` of it.
     """
+    return balance(A)[1]
+
+
+def balance(A: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``(diag(1/s) A diag(s), s)``: ``A`` balanced by its :func:`state_scaling` ``s``, and ``s``.
+
+    LAPACK ``dgebal`` without permutation (:func:`scipy.linalg.matrix_balance`); the scaling is by
+    powers of 2, so the balanced matrix is exact. For the matrix alone; a model's ``B`` and ``C``
+    go with it through :func:`scale_states`.
+    """
     import scipy.linalg
 
     A = np.asarray(A, dtype=float)
     if A.shape[0] == 0:
-        return np.ones(0)
-    return np.asarray(scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0], dtype=float)
+        return A.copy(), np.ones(0)
+    s = np.asarray(scipy.linalg.matrix_balance(A, permute=False, separate=True)[1][0], dtype=float)
+    return A * (s[None, :] / s[:, None]), s
 
 
 def scale_states(

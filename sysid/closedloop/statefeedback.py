@@ -50,7 +50,7 @@ from sysid.closedloop.controllers import (
 )
 from sysid.data import thaw
 from sysid.errors import OptionError, SolverError
-from sysid.models import scale_states, state_scaling
+from sysid.models import balance, scale_states, state_scaling
 
 __all__ = ["bessel_poles", "place", "lqg", "two_dof"]
 
@@ -88,8 +88,8 @@ def _place(A: Array, B: Array, poles: NDArray[np.complex128], what: str) -> Arra
     first: with ``B = U_r S_r V_r^T`` (SVD, rank ``r``) the placement is done for ``B_r = U_r S_r``
     and ``K = V_r K_r`` (the minimum-norm gain with ``B K = B_r K_r``).
     """
-    T = state_scaling(A)
-    Ab, Bb, _ = scale_states(T, A, B, np.zeros((0, A.shape[0])))
+    Ab, T = balance(A)
+    Bb = B / T[:, None]
     U, sv, Vt = np.linalg.svd(Bb, full_matrices=False)
     r = int(np.sum(sv > sv[0] * max(B.shape) * np.finfo(float).eps)) if sv.size and sv[0] > 0 else 0
     if r == 0:
@@ -159,8 +159,8 @@ def _dlqr(A: Array, B: Array, Q: Array, R: Array) -> tuple[Array, NDArray[np.com
     inputs and of the states it was given: the servo's current-to-velocity loop in SI units, the
     vapour-compression loop after balancing. Failures and accuracy warnings become a SolverError.
     """
-    Tb = state_scaling(A)
-    Ab, Bb, Qb = A * (Tb[None, :] / Tb[:, None]), B / Tb[:, None], Q * np.outer(Tb, Tb)
+    Ab, Tb = balance(A)
+    Bb, Qb = B / Tb[:, None], Q * np.outer(Tb, Tb)
     Qb, Rs = 0.5 * (Qb + Qb.T), 0.5 * (R + R.T)
     try:
         with warnings.catch_warnings():
