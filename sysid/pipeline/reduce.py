@@ -70,8 +70,14 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         bt = reduction.balanced_reduction(full, order, method="truncate", unstable="keep")
     grid = np.logspace(np.log10(w_max) - 3, np.log10(w_max) + 1, 400)
     full_s = _scaled(full, su, sy)
-    cmp_sp = reduction.compare(full_s, _scaled(sp.sys, su, sy), omega=grid)
-    cmp_bt = reduction.compare(full_s, _scaled(bt.sys, su, sy), omega=grid)
+    cmps: dict[str, reduction.Comparison] = {}
+
+    def row(key: str, red: reduction.Reduction, **extra: Any) -> dict[str, Any]:
+        """A reduction's line of the report: its states, poles and comparison with the full model."""
+        cmps[key] = reduction.compare(full_s, _scaled(red.sys, su, sy), omega=grid)
+        return {"n_full": full.nstates, "n_reduced": red.order, "kept": list(red.kept), **extra,
+                "poles": _poles(red.sys), **_figures(cmps[key], w_max)}  # fmt: skip
+
     report: dict[str, Any] = {
         "operating_point": op.as_dict(),
         "poles_full": _poles(full),
@@ -79,12 +85,8 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
         "band_rad_s": w_max,
         "scales": {"inputs": dict(zip(ins, su.tolist(), strict=True)),
                    "outputs": dict(zip(plant.output_names, sy.tolist(), strict=True))},
-        "sp": {"n_full": full.nstates, "n_reduced": order, "kept": list(sp.kept), "removed": list(sp.removed),
-               "poles": _poles(sp.sys), "epsilon": getattr(sp.timescale, "epsilon", None),
-               **_figures(cmp_sp, w_max)},
-        "bt": {"n_full": full.nstates, "n_reduced": order, "kept": list(bt.kept), "method": bt.method,
-               "error_bound": bt.error_bound,
-               "poles": _poles(bt.sys), **_figures(cmp_bt, w_max)},
+        "sp": row("sp", sp, removed=list(sp.removed), epsilon=getattr(sp.timescale, "epsilon", None)),
+        "bt": row("bt", bt, method=bt.method, error_bound=bt.error_bound),
     }
     # the same split on its invariant slow manifold (the full model's slow poles exactly), where
     # the time scales allow one (reduction.singular_perturbation)
@@ -94,10 +96,8 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     except SolverError as e:
         report["sp_invariant"] = {"available": False, "reason": str(e)}
     else:
-        cmp_i = reduction.compare(full_s, _scaled(spi.sys, su, sy), omega=grid)
-        report["sp_invariant"] = {"available": True, "n_full": full.nstates, "n_reduced": spi.order,
-                                  "kept": list(spi.kept), "poles": _poles(spi.sys), **_figures(cmp_i, w_max)}
-    ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, sp, spi, float(su[0]), float(cmp_sp.t[-1]))
+        report["sp_invariant"] = {"available": True, **row("sp_invariant", spi)}
+    ctx.signals["steps"] = _split_steps(ctx, full, op, split_name, sp, spi, float(su[0]), float(cmps["sp"].t[-1]))
     ctx.models["sp"] = sp  # type: ignore[assignment]
     ctx.models["bt"] = bt  # type: ignore[assignment]
     hsv = np.asarray(bt.hsv, dtype=float)
