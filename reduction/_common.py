@@ -13,6 +13,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
+from sysid._frozen import frozen_statespace, lock_fields
 from sysid.errors import DataError, DimensionError, OptionError
 from sysid.models import statespace
 
@@ -205,6 +206,10 @@ class Reduction:
     cond: float | None = None
     timescale: TimeScale | None = None
     manifold: str | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sys", frozen_statespace(self.sys))
+        lock_fields(self)
 
     @property
     def order(self) -> int:

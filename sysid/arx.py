@@ -69,6 +69,7 @@ import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
 from sysid import _lti
+from sysid._frozen import lock_fields
 from sysid._lti import Offset, Prepared
 from sysid.data import Experiment
 from sysid.errors import DimensionError, IdentifiabilityWarning, IdentificationError, OptionError
@@ -274,6 +275,9 @@ class ARXResult:
     N: int
     method: str
     model: IdentifiedModel
+
+    def __post_init__(self) -> None:
+        lock_fields(self)
 
     @property
     def poles(self) -> NDArray[np.complex128]:

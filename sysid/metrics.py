@@ -57,6 +57,7 @@ import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
 from sysid import _lti
+from sysid._frozen import lock_fields
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError
 
@@ -87,6 +88,10 @@ def _pair(y: ArrayLike, yhat: ArrayLike) -> tuple[NDArray[np.float64], NDArray[n
         raise DimensionError(f"y has shape {y.shape} but yhat has shape {yhat.shape}; pass equal (N, ny) arrays")
     if y.shape[0] < 2:
         raise DataError(f"fit figures need at least 2 samples, got {y.shape[0]}")
+    if y.shape[1] > y.shape[0]:
+        raise DimensionError(
+            f"y has shape {y.shape}: more channels than samples; pass time-first (N, ny) arrays (transpose them)"
+        )
     if not np.all(np.isfinite(y)):
         raise DataError("y has non-finite values; remove or interpolate them first")
     return y, yhat
@@ -238,6 +243,9 @@ class CompareResult:
     skip: int
     output_names: tuple[str, ...]
 
+    def __post_init__(self) -> None:
+        lock_fields(self)
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (no time series)."""
         return {
@@ -259,8 +267,10 @@ def _x0_option(x0: Any, n: int) -> str | NDArray[np.float64]:
             raise OptionError(f"x0={x0!r} must be 'estimate', 'zero', 'model' or an array of {n} values")
         return x0
     arr = np.asarray(x0, dtype=float).ravel()
-    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (n,):
         raise DimensionError(f"x0 has {arr.size} values but the model has {n} states")
+    if not np.all(np.isfinite(arr)):
+        raise DataError("x0 has non-finite values; pass a finite initial state or x0='estimate'")
     return arr
 
 
@@ -397,6 +407,9 @@ class ResidResult:
     max_lag: int
     output_names: tuple[str, ...]
     input_names: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        lock_fields(self)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (correlations included, residuals not)."""

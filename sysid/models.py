@@ -31,8 +31,9 @@ import control
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from sysid._frozen import frozen_statespace
 from sysid.data import _freeze, thaw
-from sysid.errors import DataError, DimensionError, FileFormatError
+from sysid.errors import DataError, DimensionError, FileFormatError, OptionError
 from sysid.io import MODEL_FORMAT, read_json, write_json
 
 __all__ = [
@@ -314,6 +315,7 @@ class IdentifiedModel:
         for name in ("A", "B", "C", "D"):
             if not np.all(np.isfinite(np.asarray(getattr(self.sys, name), dtype=float))):
                 raise DataError(f"the model's {name} matrix has non-finite entries; re-identify or repair the model")
+        set_(self, "sys", frozen_statespace(self.sys))
         nx, nu, ny = self.nx, self.nu, self.ny
         set_(self, "K", _mat("K", self.K, (nx, ny)))
         set_(self, "noise_cov", _mat("noise_cov", self.noise_cov, (ny, ny)))
@@ -479,16 +481,41 @@ class IdentifiedModel:
 def save_model(
     model: IdentifiedModel | control.StateSpace, path: str | os.PathLike[str], *, overwrite: bool = False
 ) -> Path:
-    """Write a model as ``sysid-model/1`` JSON, atomically. A bare StateSpace is wrapped first."""
+    """Write a model as ``sysid-model/1`` JSON, atomically. A bare StateSpace is wrapped first.
+
+    Parameters
+    ----------
+    model : IdentifiedModel or control.StateSpace
+        A result object that carries a model (``ARXResult``, ``Reduction``, ...) is refused with
+        the attribute to pass instead.
+    path : str or path-like
+        The ``.json`` file to write.
+    overwrite : bool
+        Replace an existing file (otherwise :class:`~sysid.errors.OutputExistsError`).
+
+    Returns
+    -------
+    Path
+    """
     if isinstance(model, control.StateSpace):
         model = IdentifiedModel(sys=model)
+    if not isinstance(model, IdentifiedModel):
+        hint = next((f"; pass its .{a}" for a in ("model", "sys") if hasattr(model, a)), "")
+        kind = type(model).__name__
+        raise OptionError(f"save_model needs an IdentifiedModel or a control.StateSpace, got {kind}{hint}")
     p = Path(path)
     write_json(p, model.to_dict(), overwrite=overwrite)
     return p
 
 
 def load_model(path: str | os.PathLike[str]) -> IdentifiedModel:
-    """Read a ``sysid-model/1`` JSON file into an :class:`IdentifiedModel`."""
+    """Read a ``sysid-model/1`` JSON file into an :class:`IdentifiedModel`.
+
+    Raises
+    ------
+    FileFormatError
+        The file is missing, not JSON, or not a valid ``sysid-model/1`` object.
+    """
     p = Path(path)
     return IdentifiedModel.from_dict(read_json(p, what="model file"), source=str(p))
 

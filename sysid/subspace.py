@@ -102,6 +102,7 @@ import scipy.signal
 from numpy.typing import NDArray
 
 from sysid import _lti
+from sysid._frozen import lock_fields
 from sysid._lti import Offset, Prepared, lsq
 from sysid.data import Experiment
 from sysid.errors import IdentificationError, OptionError
@@ -160,6 +161,9 @@ class OrderSelection:
     gap_order: int
     horizon: tuple[int, int]
     weighting: str
+
+    def __post_init__(self) -> None:
+        lock_fields(self)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (stored in the model's provenance)."""

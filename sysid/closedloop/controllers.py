@@ -41,6 +41,7 @@ import scipy.optimize
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
 
+from sysid._frozen import lock_fields
 from sysid.closedloop import _checks as chk
 from sysid.data import _freeze, thaw
 from sysid.errors import DimensionError, OptionError
@@ -314,6 +315,9 @@ class DesignModel(_Channels):
     y0: Array
     noise: tuple[Array, Array, Array] | None = None
 
+    def __post_init__(self) -> None:
+        lock_fields(self)
+
     @property
     def nx(self) -> int:
         """Number of states."""
@@ -473,10 +477,10 @@ def design_model(
         Sig = 0.5 * (Sig + Sig.T)
         noise = (K @ Sig @ K.T, Sig[np.ix_(im, im)], K @ Sig[:, im])
     return DesignModel(
-        A=np.ascontiguousarray(A),
-        B=np.ascontiguousarray(B),
-        C=np.ascontiguousarray(C),
-        D=np.ascontiguousarray(D),
+        A=np.array(A, order="C"),
+        B=np.array(B, order="C"),
+        C=np.array(C, order="C"),
+        D=np.array(D, order="C"),
         dt=h,
         inputs=drv,
         measured=mea,
