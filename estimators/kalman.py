@@ -1185,7 +1185,15 @@ def _finish(
     ne = nees_arr = None
     if x_true is not None:
         Pn = run.Pf[0] if run.Pf.strides[0] == 0 else run.Pf
-        ne = nees_test(x_true, run.xf, Pn, level=level)
+        try:
+            ne = nees_test(x_true, run.xf, Pn, level=level)
+        except DataError as exc:
+            # the filter ran, but its covariance collapsed (typically Q = 0 on an observable
+            # model): the NEES through a singular P is undefined, and the filter is overconfident
+            raise DataError(
+                f"the {what}'s NEES is undefined: {exc}. Its covariance collapsed; give the model process "
+                "noise Q > 0 (or leave x_true out to run the filter without the NEES test)"
+            ) from None
         nees_arr = ne.statistic
         warn_if_inconsistent(ne, what=what)
     _readonly(run.xf, run.Pf, run.xp, run.Pp, run.E, run.S, run.nis)
@@ -1295,6 +1303,8 @@ def kalman_filter(
         Bad data, model or options.
     SolverError
         An innovation covariance lost positive definiteness.
+    DataError
+        ``x_true`` was given and the filtered covariance lost definiteness (the NEES is undefined).
 
     Warns
     -----

@@ -933,6 +933,9 @@ def extended_kalman_filter(
     ------
     SolverError
         The innovation covariance lost definiteness or the state became non-finite.
+    DataError
+        ``x_true`` was given and the filtered covariance lost definiteness (the NEES is
+        undefined; typically ``Q = 0``).
 
     Warns
     -----
@@ -1054,6 +1057,9 @@ class _RepairingCholesky:
         self.count = 0
 
     def __call__(self, M: Array) -> Array:
+        if not np.all(np.isfinite(M)):
+            # a diverged covariance has nothing to repair: the filter loop reports the sample
+            raise np.linalg.LinAlgError("non-finite covariance")
         try:
             return scipy.linalg.cholesky(M)
         except np.linalg.LinAlgError:
@@ -1092,7 +1098,9 @@ def unscented_kalman_filter(
     model's maps are evaluated by one compiled call per sigma point.
 
     Parameters are those of :func:`extended_kalman_filter` (no backend: filterpy runs it);
-    ``smooth=True`` adds the unscented RTS smoother (module docstring, "Smoothing").
+    ``smooth=True`` adds the unscented RTS smoother (module docstring, "Smoothing"). It raises
+    as that function does (:class:`~sysid.errors.SolverError` where the state or a covariance
+    becomes non-finite).
     """
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
@@ -1154,7 +1162,10 @@ def unscented_kalman_filter(
         run.record(k, x_prior, P_prior, ukf.x, ukf.P, ukf.y, ukf.S)
         x_post, P_post = ukf.x, ukf.P
         ukf.Q = maps.process_noise(x_post, uk)
-        ukf.predict(u=uk)
+        try:
+            ukf.predict(u=uk)
+        except np.linalg.LinAlgError:
+            raise _failed("UKF", k) from None
         ukf.P = 0.5 * (ukf.P + ukf.P.T)
         if C is not None:
             # cross-covariance of x_k and x_{k+1}: the posterior's sigma points (redrawn: the same

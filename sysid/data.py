@@ -72,6 +72,8 @@ def _as_2d(name: str, a: ArrayLike | None, n_names: int | None) -> NDArray[np.fl
     """
     if a is None:
         raise DataError(f"{name} is missing; pass an (N, n{name[0]}) array")
+    if np.iscomplexobj(a):
+        raise DataError(f"{name} is complex; pass real signals (split real and imaginary parts into channels)")
     try:
         arr = np.array(a, dtype=np.float64, copy=True)
     except (TypeError, ValueError) as exc:
@@ -203,11 +205,11 @@ class Experiment:
             raise DataError(f"an experiment needs at least 2 samples, got {N}")
         if u.shape[1] + y.shape[1] == 0:
             raise DataError("an experiment needs at least one input or output channel")
-        try:
-            dt = float(self.dt)
-            t0 = float(self.t0)
-        except (TypeError, ValueError):
-            raise DataError(f"dt={self.dt!r} and t0={self.t0!r} must be numbers") from None
+        real = (int, float, np.integer, np.floating)
+        if any(isinstance(v, bool) or not isinstance(v, real) for v in (self.dt, self.t0)):
+            raise DataError(f"dt={self.dt!r} and t0={self.t0!r} must be numbers (seconds)")
+        dt = float(self.dt)
+        t0 = float(self.t0)
         if not (math.isfinite(dt) and dt > 0):
             raise DataError(f"dt={self.dt!r} is not a positive finite sample time; give dt in seconds, > 0")
         if not math.isfinite(t0):

@@ -403,9 +403,27 @@ def _split_names(names: Sequence[str] | str | None) -> list[str]:
     return [str(s) for s in names]
 
 
-def _slice(samples: slice | None, n: int) -> slice:
+def parse_sample_range(text: str, what: str = "samples") -> slice:
+    """``"START:STOP"`` (0-based, STOP exclusive, either may be empty) -> slice."""
+    lo, sep, hi = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return slice(int(lo) if lo.strip() else None, int(hi) if hi.strip() else None)
+    except ValueError:
+        raise OptionError(f"{what} {text!r} must be START:STOP with 0-based integers, e.g. 100:5000") from None
+
+
+def _slice(samples: slice | str | None, n: int) -> slice:
     if samples is None:
         return slice(0, n)
+    if isinstance(samples, str):
+        samples = parse_sample_range(samples)
+    if not isinstance(samples, slice) or not all(
+        v is None or (isinstance(v, int | np.integer) and not isinstance(v, bool))
+        for v in (samples.start, samples.stop, samples.step)
+    ):
+        raise OptionError(f"samples={samples!r} must be a slice of integers, e.g. slice(100, 5000), or '100:5000'")
     for v, what in ((samples.start, "start"), (samples.stop, "stop")):
         if v is not None and not (-n <= v <= n):
             raise OptionError(f"sample range {what} {v} is outside the record's {n} samples (0..{n})")
@@ -423,7 +441,7 @@ def _finish(
     outputs: list[str],
     dt: float,
     t0: float,
-    samples: slice | None,
+    samples: slice | str | None,
     source: Path,
     units: Mapping[str, str] | None,
     meta: Mapping[str, Any] | None,
@@ -461,7 +479,7 @@ def read_csv(
     inputs: Sequence[str] | str | None,
     outputs: Sequence[str] | str | None,
     dt: float | None = None,
-    samples: slice | None = None,
+    samples: slice | str | None = None,
     units: Mapping[str, str] | None = None,
 ) -> Experiment:
     """Read a plain CSV with a header row.
@@ -472,7 +490,7 @@ def read_csv(
         Column names for the inputs and outputs.
     dt : float, optional
         Sample time [s]. Without it, a ``t`` or ``time`` column gives it (checked uniform).
-    samples : slice, optional
+    samples : slice or str, optional
         Keep only these rows (after the header).
     units : mapping, optional
         Unit per column name.
@@ -553,7 +571,7 @@ def _read_arrays(
     inputs: Sequence[str] | str | None,
     outputs: Sequence[str] | str | None,
     dt: float | None,
-    samples: slice | None,
+    samples: slice | str | None,
     units: Mapping[str, str] | None,
     fmt: str,
 ) -> Experiment:
@@ -580,7 +598,7 @@ def read_mat(
     inputs: Sequence[str] | str | None,
     outputs: Sequence[str] | str | None,
     dt: float | None = None,
-    samples: slice | None = None,
+    samples: slice | str | None = None,
     units: Mapping[str, str] | None = None,
 ) -> Experiment:
     """Read a MATLAB v5/v7 ``.mat`` file (through :func:`scipy.io.loadmat`).
@@ -599,7 +617,7 @@ def read_npz(
     inputs: Sequence[str] | str | None,
     outputs: Sequence[str] | str | None,
     dt: float | None = None,
-    samples: slice | None = None,
+    samples: slice | str | None = None,
     units: Mapping[str, str] | None = None,
 ) -> Experiment:
     """Read a numpy ``.npz`` archive; channels are array names, as for :func:`read_mat`."""
@@ -654,7 +672,7 @@ def read_dat(
     inputs: Sequence[int] | str | None,
     outputs: Sequence[int] | str | None,
     dt: float | None = None,
-    samples: slice | None = None,
+    samples: slice | str | None = None,
     units: Mapping[str, str] | None = None,
 ) -> Experiment:
     """Read whitespace-separated numeric text (the DaISy format), columns by 0-based index.
@@ -706,7 +724,7 @@ def load_experiment(
     inputs: Sequence[str] | str | None = None,
     outputs: Sequence[str] | str | None = None,
     dt: float | None = None,
-    samples: slice | None = None,
+    samples: slice | str | None = None,
     units: Mapping[str, str] | None = None,
 ) -> Experiment:
     """Read any supported file into an :class:`~sysid.data.Experiment`, by its extension.
@@ -715,6 +733,24 @@ def load_experiment(
       then select channels by name, and ``samples`` a row range);
     - ``.csv`` without a sidecar: :func:`read_csv`;
     - ``.mat``: :func:`read_mat`; ``.npz``: :func:`read_npz`; ``.dat``/``.txt``: :func:`read_dat`.
+
+    Parameters
+    ----------
+    path : str or path-like
+    inputs, outputs : sequence of str or comma-separated str, optional
+        Channels to use: names of a dataset's or CSV's columns, variable names of a ``.mat`` or
+        ``.npz``, column indices of a ``.dat``.
+    dt : float, optional
+        Sample time [s] where the file has none (must agree with a dataset's).
+    samples : slice or str, optional
+        Rows to keep, ``slice(100, 5000)`` or ``"100:5000"`` (0-based, stop exclusive).
+    units : mapping, optional
+        Unit per channel name, where the file has none.
+
+    Raises
+    ------
+    FileFormatError, DataError, OptionError
+        An unreadable or malformed file, bad values, contradictory options.
     """
     from sysid import data as _data
 

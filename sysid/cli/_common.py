@@ -10,7 +10,7 @@ from typing import Any
 
 from sysid.data import Experiment
 from sysid.errors import DataError, OptionError, OutputExistsError
-from sysid.io import dumps_json, load_experiment
+from sysid.io import dumps_json, load_experiment, parse_sample_range
 
 __all__ = [
     "add_data_args",
@@ -42,15 +42,7 @@ def seed(text: str) -> int:
 
 def parse_samples(text: str | None) -> slice | None:
     """``"START:STOP"`` (0-based, STOP exclusive, either may be empty) -> slice."""
-    if text is None:
-        return None
-    lo, sep, hi = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        return slice(int(lo) if lo.strip() else None, int(hi) if hi.strip() else None)
-    except ValueError:
-        raise OptionError(f"--samples {text!r} must be START:STOP with 0-based integers, e.g. 100:5000") from None
+    return None if text is None else parse_sample_range(text, "--samples")
 
 
 def parse_floats(text: str, option: str, n: int | None = None) -> list[float]:

@@ -187,3 +187,12 @@ def test_dt_and_names_survive_every_transformation(N, frac, dt):
         assert set(o.output_names) <= set(e.output_names)
         assert o.meta["plant"] == e.meta["plant"]
         assert len(o.meta["history"]) == 1
+
+
+def test_complex_and_non_numeric_sample_times_are_refused():
+    with pytest.raises(DataError, match="u is complex"):
+        Experiment(u=np.ones((10, 1)) + 1j, y=np.ones((10, 1)), dt=0.1)
+    for dt in (True, "0.1", None):
+        with pytest.raises(DataError, match="must be numbers"):
+            Experiment(u=np.zeros((10, 1)), y=np.zeros((10, 1)), dt=dt)
+    assert Experiment(u=np.zeros((10, 1)), y=np.zeros((10, 1)), dt=np.float32(0.5)).dt == 0.5

@@ -256,3 +256,26 @@ def test_model_with_non_finite_matrices_is_refused(tmp_path):
         load_model(tmp_path / "dt.json")
     with pytest.raises(DataError, match="dt is True"):
         IdentifiedModel(statespace([[0.5]], [[1.0]], [[1.0]], [[0.0]], True))
+
+
+def test_sample_range_as_text_and_bad_range_types(tmp_path):
+    write_dataset(awkward_experiment(), tmp_path / "rec")
+    e = load_experiment(tmp_path / "rec", samples="10:20")
+    assert e.N == 10 and e.u[0, 0] == load_experiment(tmp_path / "rec").u[10, 0]
+    assert load_experiment(tmp_path / "rec", samples=":20").N == 20
+    for bad in ((0, 100), "0-100", slice(0.5, 10), 7):
+        with pytest.raises(OptionError, match="START:STOP|slice of integers"):
+            load_experiment(tmp_path / "rec", samples=bad)
+
+
+def test_save_model_refuses_result_objects_and_says_what_to_pass(tmp_path):
+    from sysid.arx import arx
+
+    rng = np.random.default_rng(0)
+    a = arx(Experiment(u=rng.standard_normal((100, 1)), y=rng.standard_normal((100, 1)), dt=1.0), 1, 1, 1)
+    with pytest.raises(OptionError, match="got ARXResult; pass its .model"):
+        save_model(a, tmp_path / "m.json")
+    with pytest.raises(OptionError, match="got str"):
+        save_model("model", tmp_path / "m.json")
+    assert not (tmp_path / "m.json").exists()
+    save_model(a.model, tmp_path / "m.json")

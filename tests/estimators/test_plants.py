@@ -642,3 +642,40 @@ def test_steady_state_filter_does_not_depend_on_the_state_units(name):
     P0 = np.asarray(s0.P_pred) / np.outer(t, t)
     assert_allclose(P0, s1.P_pred, rtol=0, atol=1e-8 * np.abs(s1.P_pred).max())
     assert_allclose(np.sort_complex(s0.poles), np.sort_complex(s1.poles), rtol=0, atol=1e-8)
+
+
+@pytest.fixture(scope="module")
+def servo_record():
+    p = get_plant("servo_cylinder")
+    exp = experiment(
+        p, Excitation("prbs", 0.5, 1e-3, {"i": 2e-3}, clock=5e-3, seed=1),
+        sensors={k: Sensor(snr_db=40.0) for k in ("x", "F", "v", "pL")},
+    )  # fmt: skip
+    return p, exp, plant_model(p, 1e-3, R=np.diag((exp.y.std(0) * 1e-2) ** 2))  # Q = 0
+
+
+def test_a_collapsed_covariance_makes_the_nees_an_error_that_names_the_fix(servo_record):
+    """With Q = 0 the EKF's covariance becomes singular within a few samples (its correlation
+    matrix too, so this is not a scaling artefact): the filter runs, and its NEES is refused with
+    the reason and the fix instead of a bare linear-algebra message."""
+    p, exp, nm = servo_record
+    x0, P0 = exp.x_true[0], np.diag((0.01 * p.state_scale) ** 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConsistencyWarning)
+        res = extended_kalman_filter(exp, nm, x0=x0, P0=P0)
+        assert np.all(np.isfinite(res.x_filt))
+        with pytest.raises(DataError, match=r"NEES is undefined: .*give the model process noise Q > 0"):
+            extended_kalman_filter(exp, nm, x0=x0, P0=P0, x_true=exp.x_true)
+
+
+def test_a_diverging_ukf_is_a_solver_error(servo_record):
+    """A prior scaled by the state values (0 for a centred spool) sends the sigma points far
+    outside the plant's domain; the covariance becomes non-finite, which is reported with the
+    sample, not as scipy's 'array must not contain infs or NaNs'."""
+    _, exp, nm = servo_record
+    x0 = exp.x_true[0]
+    P0 = np.diag((np.abs(x0) * 0.01 + 1e-9) ** 2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(SolverError, match=r"the UKF failed at sample \d+"):
+            unscented_kalman_filter(exp, nm, x0=x0, P0=P0)

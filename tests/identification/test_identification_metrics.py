@@ -271,3 +271,14 @@ def test_resid_errors(kwargs, exc, match):
     exp = Experiment(u=U_HAND, y=E_HAND, dt=1.0, input_names=["u"], output_names=["y"])
     with pytest.raises(exc, match=match):
         metrics.resid(_static_model(), exp, **kwargs)
+
+
+def test_fit_figures_refuse_channel_first_arrays_and_nan_initial_states():
+    with pytest.raises(DimensionError, match=r"more channels than samples; .* \(transpose"):
+        metrics.fit(np.ones((2, 10)), np.ones((2, 10)))
+    m = IdentifiedModel(sys=statespace([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0))
+    exp = Experiment(u=np.arange(20.0)[:, None] % 3, y=np.arange(20.0)[:, None] % 5, dt=1.0)
+    with pytest.raises(DataError, match="x0 has non-finite values"):
+        metrics.compare(m, exp, x0=[np.nan])
+    with pytest.raises(DimensionError, match="x0 has 2 values but the model has 1 states"):
+        metrics.compare(m, exp, x0=[0.0, 1.0])
