@@ -471,7 +471,8 @@ def whiteness_test(
     e = _stack("innovations", innovations)
     N, ny = e.shape
     if N < 8:
-        raise DataError(f"a whiteness test needs at least 8 samples, got {N}")
+        hint = f"; innovations of shape {e.shape} look channel-first, transpose them" if ny >= 8 else ""
+        raise DataError(f"a whiteness test needs at least 8 samples, got {N}{hint}")
     L = min(25, N // 4) if lags is None else lags
     if not (isinstance(L, int | np.integer) and 1 <= L < N):
         raise OptionError(f"lags={lags!r} must be an integer in [1, {N - 1}]")

@@ -409,9 +409,16 @@ def residualize(
 
     Examples
     --------
-    The velocity-source reduction of a servo-cylinder (PLANTS.md sec. 1, R2):
+    The velocity-source reduction of a servo-cylinder (PLANTS.md sec. 1, R2): the flapper, the
+    oil column and the flow mismatch ``eta = v - Kv xv - ...`` are fast.
 
-    >>> red = residualize(G, ["xf", "vf", "eta", "pL"], coordinates={"eta": {"v": 1.0, "xv": -Kv}})
+    >>> from plants import get_plant
+    >>> from reduction import plant_splits
+    >>> servo = get_plant("servo_cylinder")
+    >>> r2 = plant_splits(servo)["R2"]
+    >>> r2.fast, sorted(r2.coordinates["eta"])
+    (('xf', 'vf', 'eta', 'pL'), ['pL', 'v', 'xv'])
+    >>> red = residualize(servo.linearize(), r2.fast, coordinates=r2.coordinates)
     >>> red.kept
     ('x', 'xv')
     """

@@ -661,7 +661,7 @@ class ARXStructures:
 
 def _int_list(name: str, v: Any, lo: int) -> list[int]:
     vals = [v] if isinstance(v, int | np.integer) and not isinstance(v, bool) else list(v)
-    out = sorted({_lti.check_int(f"{name}[]", x, lo) for x in vals})
+    out = sorted({_lti.check_int(f"{name}[{k}]", x, lo) for k, x in enumerate(vals)})
     if not out:
         raise OptionError(f"{name} is empty; give at least one value")
     return out

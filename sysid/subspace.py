@@ -626,9 +626,11 @@ def _check_order_args(order: int | str, orders: Sequence[int] | None) -> tuple[i
         fixed = _lti.check_int("order", order, 1)
     cand = None
     if orders is not None:
-        cand = sorted({_lti.check_int("orders[]", o, 1) for o in orders})
+        cand = sorted({_lti.check_int(f"orders[{k}]", o, 1) for k, o in enumerate(orders)})
         if not cand:
             raise OptionError("orders is empty; give candidate orders such as range(1, 11)")
+        if fixed is not None:
+            raise OptionError(f"orders={list(orders)} are candidates for order='auto'; with order={fixed} leave it out")
     return fixed, cand
 
 

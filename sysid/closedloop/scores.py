@@ -309,6 +309,8 @@ def score(
             "the plant and model runs are not of the same controller and reference (channels or length differ)"
         )
     threshold = chk.number("threshold", threshold)
+    if threshold > 100.0:
+        raise OptionError(f"threshold={threshold:g} % can never be reached (a fit is at most 100 %); give one <= 100")
     bound = chk.number("bound", bound, lo=1.0, lo_open=True)
     ctl, drv = plant_run.controlled, plant_run.driven
     reasons: list[str] = []

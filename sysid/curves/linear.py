@@ -32,7 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 from sysid.curves._base import as_abscissa
 from sysid.curves.leakage import LEAKAGE_UNITS, LaminarLeakage, OrificeLeakage, PolynomialLeakage, poly_powers
 from sysid.curves.result import CurveFit, bootstrap_summary, build_fit, covariance_from_jacobian
-from sysid.errors import IdentificationError, OptionError, SolverError
+from sysid.errors import DimensionError, IdentificationError, OptionError, SolverError
 
 __all__ = ["fit_leakage", "LeakageModelName"]
 
@@ -88,9 +88,9 @@ def _check_data(p: ArrayLike, q: ArrayLike, basis: _Basis) -> tuple[NDArray[np.f
     p = as_abscissa(p, "pressure")
     q = as_abscissa(q, "flow")
     if p.ndim != 1 or q.ndim != 1:
-        raise IdentificationError(f"pressure and flow must be 1-D arrays, got shapes {p.shape} and {q.shape}")
+        raise DimensionError(f"pressure and flow must be 1-D arrays, got shapes {p.shape} and {q.shape}")
     if p.shape != q.shape:
-        raise IdentificationError(
+        raise DimensionError(
             f"pressure has {p.size} points but flow has {q.size}; pass equally long arrays"
         )
     k = len(basis.powers)
@@ -254,7 +254,9 @@ def fit_leakage(
     Raises
     ------
     IdentificationError
-        Too few points or pressure levels for the number of coefficients, mismatched arrays.
+        Too few points or pressure levels for the number of coefficients.
+    DimensionError
+        Arrays that are not 1-D or not equally long.
     OptionError
         Unknown model, an even degree for an odd polynomial, bounds on unknown coefficients,
         options that do not apply (``degree`` for the laminar law).

@@ -38,7 +38,7 @@ from sysid.curves.friction import (
     hump,
 )
 from sysid.curves.result import CurveFit, bootstrap_summary, build_fit, covariance_from_jacobian
-from sysid.errors import IdentifiabilityWarning, IdentificationError, OptionError, SolverError
+from sysid.errors import DimensionError, IdentifiabilityWarning, IdentificationError, OptionError, SolverError
 
 __all__ = ["fit_friction", "FrictionModelName", "Loss"]
 
@@ -148,11 +148,11 @@ def _check_data(w: ArrayLike, y: ArrayLike) -> tuple[NDArray[np.float64], NDArra
     w = as_abscissa(w, "velocity")
     y = as_abscissa(y, "friction torque")
     if w.ndim != 1 or y.ndim != 1:
-        raise IdentificationError(
+        raise DimensionError(
             f"velocity and torque must be 1-D arrays, got shapes {w.shape} and {y.shape}"
         )
     if w.shape != y.shape:
-        raise IdentificationError(
+        raise DimensionError(
             f"velocity has {w.size} points but torque has {y.size}; pass equally long arrays"
         )
     zero = int(np.sum(w == 0))
@@ -373,7 +373,9 @@ def fit_friction(
     ------
     IdentificationError
         Too few points or velocity levels for the model, one velocity sign only where both are
-        needed, velocities exactly 0, mismatched lengths.
+        needed, velocities exactly 0.
+    DimensionError
+        Arrays that are not 1-D or not equally long.
     OptionError
         Unknown model, loss or parameter names; contradictory bounds.
     SolverError

@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from sysid.curves._base import as_abscissa
 from sysid.curves.result import CurveFit
 from sysid.data import _freeze
-from sysid.errors import IdentificationError, OptionError
+from sysid.errors import DimensionError, IdentificationError, OptionError
 
 __all__ = ["ModelSelection", "select_model"]
 
@@ -91,6 +91,8 @@ def select_model(
         No candidates, an unknown criterion, a bad number of folds.
     IdentificationError
         A candidate cannot be fitted on a training fold (too few points left: use fewer folds).
+    DimensionError
+        ``x`` and ``y`` not equally long.
     """
     if not candidates:
         raise OptionError("select_model needs at least one candidate fitter")
@@ -99,7 +101,7 @@ def select_model(
     x = as_abscissa(x, "x").ravel()
     y = as_abscissa(y, "y").ravel()
     if x.shape != y.shape:
-        raise IdentificationError(f"x has {x.size} points but y has {y.size}; pass equally long arrays")
+        raise DimensionError(f"x has {x.size} points but y has {y.size}; pass equally long arrays")
     if isinstance(folds, bool) or not isinstance(folds, int) or not 2 <= folds <= x.size:
         raise OptionError(f"folds={folds!r} must be an integer from 2 to the number of points ({x.size})")
     fits = {name: fitter(x, y) for name, fitter in candidates.items()}

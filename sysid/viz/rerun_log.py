@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from numpy.typing import ArrayLike, NDArray
 
-from sysid.errors import OutputExistsError
+from sysid.errors import FileFormatError, OutputExistsError
 
 __all__ = [
     "PALETTE",
@@ -47,6 +47,8 @@ __all__ = [
     "PlantLayout",
     "Recorder",
     "workbench_blueprint",
+    "recording_id",
+    "viewer_client",
 ]
 
 #: colours per series role, reused across views so that a legend reads the same everywhere; chosen for
@@ -373,3 +375,37 @@ class Recorder:
 def _slug(label: str) -> str:
     out = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in label.strip())
     return out or "series"
+
+
+# ---------------------------------------------------------------------------------------------
+# reading records and talking to a running viewer (for sysid.viz.viewer)
+# ---------------------------------------------------------------------------------------------
+def recording_id(path: Path) -> str:
+    """The id of the first recording in the ``.rrd`` file ``path``.
+
+    Raises
+    ------
+    FileFormatError
+        The file is not a Rerun record, or holds no recording.
+    """
+    from rerun.chunk import RrdReader
+
+    try:
+        recs = RrdReader(path).recordings()
+    except Exception as exc:  # the reader raises plain errors from its bindings
+        raise FileFormatError(f"{path} cannot be read as a Rerun record ({exc}); give an .rrd file") from None
+    if not recs:
+        raise FileFormatError(f"{path} holds no recording (only blueprints?); give a record written by 'sysid run'")
+    return str(recs[0].recording_id)
+
+
+def viewer_client(url: str) -> Any:
+    """A connected :class:`rerun.experimental.ViewerClient` that has answered one state query.
+
+    Raises whatever the bindings raise while the server is still starting (the caller retries).
+    """
+    from rerun.experimental import ViewerClient
+
+    client = ViewerClient.connect(url)
+    client.get_state()
+    return client

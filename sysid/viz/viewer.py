@@ -1,8 +1,9 @@
 """The Rerun viewer: open a record in it, or render the record headless and save screenshots.
 
-This module and :mod:`sysid.viz.rerun_log` are the only places that talk to rerun. It drives the
-viewer binary shipped inside the rerun-sdk wheel (``site-packages/rerun_cli/rerun``), never the
-``rerun`` Python wrapper on ``PATH``, so that the process it starts is the one it stops.
+It drives the viewer binary shipped inside the rerun-sdk wheel (``site-packages/rerun_cli/rerun``),
+never the ``rerun`` Python wrapper on ``PATH``, so that the process it starts is the one it stops.
+The rerun API it needs (a record's id, a client of the running viewer) comes from
+:mod:`sysid.viz.rerun_log`, the only module that imports rerun.
 
 Headless rendering (``rerun --headless``) needs a Vulkan driver; on a machine without a GPU the
 software rasteriser of Mesa (llvmpipe, Debian packages ``mesa-vulkan-drivers libvulkan1``) is
@@ -548,15 +549,9 @@ def _free_port() -> int:
 
 
 def _recording_id(path: Path) -> str:
-    from rerun.chunk import RrdReader
+    from sysid.viz.rerun_log import recording_id
 
-    try:
-        recs = RrdReader(path).recordings()
-    except Exception as exc:  # the reader raises plain errors from its bindings
-        raise FileFormatError(f"{path} cannot be read as a Rerun record ({exc}); give an .rrd file") from None
-    if not recs:
-        raise FileFormatError(f"{path} holds no recording (only blueprints?); give a record written by 'sysid run'")
-    return str(recs[0].recording_id)
+    return recording_id(path)
 
 
 def _log_tail(log_path: Path, n: int = 3) -> str:
@@ -575,15 +570,14 @@ def _check_alive(proc: subprocess.Popen[bytes], log_path: Path) -> None:
 
 
 def _connect(port: int, proc: subprocess.Popen[bytes], deadline: float, log_path: Path) -> Any:
-    from rerun.experimental import ViewerClient
+    from sysid.viz.rerun_log import viewer_client
 
     url = f"rerun+http://{_HOST}:{port}/proxy"
     last = ""
     while time.monotonic() < deadline:
         _check_alive(proc, log_path)
         try:
-            client = ViewerClient.connect(url)
-            client.get_state()
+            client = viewer_client(url)
         except Exception as exc:  # the bindings raise plain errors while the server is starting
             last = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             time.sleep(0.1)

@@ -139,6 +139,8 @@ def test_threshold_and_summary(toy, toy_model):
     res = validate(toy_model, toy, ctrl, STEPS, sensors=SENSORS)
     strict = validate(toy_model, toy, ctrl, STEPS, sensors=SENSORS, threshold=99.99)
     assert res.validated and not strict.validated
+    with pytest.raises(OptionError, match="can never be reached"):
+        validate(toy_model, toy, ctrl, STEPS, sensors=SENSORS, threshold=100.5)
     assert strict.reasons == (f"x: closed-loop fit {res.closed_loop_fit['x']:.2f} % < 99.99 %",)
     s = json.loads(dumps_json(res.summary()))
     for key in (

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sysid.curves import AsymmetricStribeck, CoulombViscous, fit_friction
-from sysid.errors import IdentifiabilityWarning, IdentificationError, OptionError
+from sysid.errors import DimensionError, IdentifiabilityWarning, IdentificationError, OptionError
 
 
 def _rel_err(fit, truth):
@@ -156,7 +156,7 @@ POS = np.linspace(0.1, 2.0, 12)  # one direction only
         ),
         ((POS, POS * 10), {}, IdentificationError, "one sign only cannot separate M_off"),
         ((np.append(W8, 0.0), np.append(W8, 0.0)), {}, IdentificationError, "velocity exactly 0"),
-        ((W8, W8[:-1]), {}, IdentificationError, "8 points but torque has 7"),
+        ((W8, W8[:-1]), {}, DimensionError, "8 points but torque has 7"),
         ((W8, np.where(W8 > 0, np.nan, 1.0)), {}, Exception, "non-finite"),
         ((W8, W8), {"model": "dahl"}, OptionError, "unknown friction model"),
         ((W8, W8), {"loss": "l1"}, OptionError, "unknown loss"),

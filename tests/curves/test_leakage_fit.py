@@ -13,7 +13,7 @@ from sysid.curves import (
     fit_leakage,
     select_model,
 )
-from sysid.errors import IdentificationError, OptionError, SolverError
+from sysid.errors import DimensionError, IdentificationError, OptionError, SolverError
 
 P_GRID = np.linspace(-9.8e6, 9.8e6, 2001)
 
@@ -152,7 +152,7 @@ P10 = np.linspace(-1e7, 1e7, 10)
             IdentificationError,
             "1 distinct non-zero",
         ),
-        ((P10, P10[:-1]), {}, IdentificationError, "10 points but flow has 9"),
+        ((P10, P10[:-1]), {}, DimensionError, "10 points but flow has 9"),
         ((P10, P10), {"degree": 4}, OptionError, "odd degree"),
         ((P10, P10), {"degree": 9, "odd": False}, OptionError, "from 1 to 7"),
         ((P10, P10), {"model": "turbulent"}, OptionError, "unknown leakage model"),

@@ -193,3 +193,10 @@ def test_whiteness_accepts_white_and_rejects_correlated_innovations():
 def test_bad_input_is_refused(fn, args, kwargs, exc, match):
     with pytest.raises(exc, match=match):
         fn(*args, **kwargs)
+
+
+def test_a_channel_first_whiteness_record_is_named():
+    with pytest.raises(DataError, match=r"at least 8 samples, got 2; .* shape \(2, 100\) look channel-first"):
+        whiteness_test(np.zeros((2, 100)))
+    with pytest.raises(DataError, match=r"at least 8 samples, got 3$"):
+        whiteness_test(np.zeros((3, 2)))

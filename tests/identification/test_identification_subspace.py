@@ -204,6 +204,8 @@ def test_validation_fit_is_stored_and_matches_compare(gen):
         ({"order": 2, "horizon": "x"}, OptionError, "horizon"),
         ({"feedthrough": 1}, OptionError, "feedthrough"),
         ({"orders": []}, OptionError, "orders"),
+        ({"orders": [1, -2]}, OptionError, r"orders\[1\]=-2"),
+        ({"order": 2, "orders": [1, 2, 3]}, OptionError, "candidates for order='auto'; with order=2 leave it out"),
     ],
 )
 def test_n4sid_option_errors(kwargs, exc, match):
