@@ -49,9 +49,10 @@ def test_prbs_levels_clock_and_default_order():
     # the level changes only on clock edges
     edges = np.flatnonzero(np.diff(x[:, 0])) + 1
     assert np.all(edges % 4 == 0)
-    # default register: one period covers the record (ceil(1000/4) = 250 bits -> n = 8, P = 255)
+    # default register: the shortest whose period covers the record (ceil(1000/4) = 250 bits ->
+    # n = 8, P = 255): the bits are the first 250 of the order-8 m-sequence, high level for a 1
     bits = x[::4, 0]
-    assert bits.size == 250
+    np.testing.assert_array_equal((bits == 5.0).astype(int), signals.mseq(8)[:250])
 
 
 def test_prbs_band_is_idinput_clock():
@@ -65,6 +66,9 @@ def test_prbs_shifted_channels_uncorrelated_over_a_period():
     c = x.T @ x / P
     # off-diagonal periodic cross-correlation of shifted m-sequences is -1/P
     np.testing.assert_allclose(c[~np.eye(3, dtype=bool)], -1.0 / P, atol=1e-12)
+    # channel j is channel 0 delayed by j floor(P / nu) bits (as documented), not by any shift
+    for j in (1, 2):
+        np.testing.assert_array_equal(x[:, j], np.roll(x[:, 0], j * (P // 3)))
 
 
 def test_prbs_independent_channels_reproducible_and_distinct():
@@ -134,6 +138,13 @@ def test_sine_and_chirp():
     assert np.argmax(X) == 50  # 50 Hz on a 1 s record: DFT bin 50
     c = signals.chirp(10000, dt, 1.0, 100.0)[:, 0]
     assert abs(c).max() <= 1.0 + 1e-12
+    # the linear sweep in closed form: sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T))), T the last sample
+    t = dt * np.arange(10000)
+    T = t[-1]
+    ref = np.sin(2 * np.pi * (1.0 * t + (100.0 - 1.0) * t**2 / (2 * T)))
+    np.testing.assert_allclose(c, ref, atol=1e-9)
+    c2 = signals.chirp(10000, dt, 1.0, 100.0, amplitude=0.5, offset=3.0)[:, 0]
+    np.testing.assert_allclose(c2, 3.0 + 0.5 * ref, atol=1e-9)
     # instantaneous frequency rises: more zero crossings in the last tenth than in the first
     zc = lambda s: np.count_nonzero(np.diff(np.sign(s)))  # noqa: E731
     assert zc(c[-1000:]) > 5 * zc(c[:1000])

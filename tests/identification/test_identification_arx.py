@@ -129,6 +129,90 @@ def test_instrumental_variables_remove_the_coloured_noise_bias():
     assert np.all(np.abs(iv4.params - true) < 4 * iv4.std)
 
 
+def _iv_record(seed, N=1000):
+    """The ARX(2, 2, 1) plant of the IV test with an MA(1) equation error (LS is biased on it)."""
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal(N)
+    w = 0.3 * rng.standard_normal(N)
+    v = w.copy()
+    v[1:] += 0.9 * w[:-1]
+    y = np.zeros(N)
+    for t in range(2, N):
+        y[t] = 1.5 * y[t - 1] - 0.7 * y[t - 2] + u[t - 1] + 0.5 * u[t - 2] + v[t]
+    return _data(u, y)
+
+
+def test_instrumental_variable_covariances_match_monte_carlo_and_iv4_is_more_efficient():
+    """100 replications: the reported IV and IV4 standard deviations against the spread of the
+    estimates (measured: IV within 19 %, IV4 within 8 %), and IV4's prefiltered instruments
+    giving a smaller total variance than the plain IV's (measured 0.80 of it)."""
+    ests = {"iv": [], "iv4": []}
+    stds = {"iv": [], "iv4": []}
+    for s in range(100):
+        exp = _iv_record(2000 + s)
+        for m in ests:
+            r = arx.arx(exp, 2, 2, 1, method=m)
+            ests[m].append(r.params)
+            stds[m].append(r.std)
+    mc = {m: np.std(ests[m], axis=0, ddof=1) for m in ests}
+    for m in ests:
+        # 100 replications estimate a standard deviation to about 7 %
+        np.testing.assert_allclose(np.mean(stds[m], axis=0), mc[m], rtol=0.25)
+    assert np.sum(mc["iv4"] ** 2) < 0.9 * np.sum(mc["iv"] ** 2)
+
+
+def test_cross_output_parameter_covariance_matches_monte_carlo():
+    """Two outputs with innovations correlated at 0.8 and the same regressors: the parameters
+    of the two outputs are correlated too (``Sigma_12 (Phi^T Phi)^-1``); the reported
+    covariance has those blocks (measured correlations 0.80 and -0.64 against 0.84 and -0.58)."""
+    ests, covs = [], []
+    L = np.linalg.cholesky([[1.0, 0.8], [0.8, 1.0]])
+    for s in range(150):
+        rng = np.random.default_rng(3000 + s)
+        N = 600
+        u = rng.standard_normal(N)
+        e = 0.2 * rng.standard_normal((N, 2)) @ L.T
+        y = np.zeros((N, 2))
+        for t in range(1, N):
+            y[t, 0] = 0.8 * y[t - 1, 0] + u[t - 1] + e[t, 0]
+            y[t, 1] = 0.5 * y[t - 1, 1] - u[t - 1] + e[t, 1]
+        one = np.ones((2, 1), dtype=int)
+        r = arx.arx(_data(u[:, None], y), np.eye(2, dtype=int), one, one, offset="none")
+        ests.append(r.params)
+        covs.append(r.cov)
+    assert r.param_names == ("b[y1,u1,q^-1]", "a[y1,y1,q^-1]", "b[y2,u1,q^-1]", "a[y2,y2,q^-1]")
+
+    def corr(C):
+        return C / np.sqrt(np.outer(np.diag(C), np.diag(C)))
+
+    mc, rep = corr(np.cov(np.array(ests).T)), corr(np.mean(covs, axis=0))
+    assert rep[0, 2] > 0.7 and rep[1, 3] < -0.5
+    np.testing.assert_allclose(rep, mc, atol=0.1)
+
+
+def test_criteria_are_ljungs_from_an_independent_regression():
+    """loss, AIC, BIC and FPE of an ARX(2, 2, 1) against a least-squares fit made here with numpy
+    (Ljung 1999, ch. 16: AIC = N log V + 2d, BIC = N log V + d log N, FPE = V (1 + d/N)/(1 - d/N))."""
+    rng = np.random.default_rng(8)
+    N = 400
+    u = rng.standard_normal(N)
+    y = np.zeros(N)
+    for t in range(2, N):
+        y[t] = 1.2 * y[t - 1] - 0.5 * y[t - 2] + u[t - 1] + 0.3 * u[t - 2] + 0.5 * rng.standard_normal()
+    r = arx.arx(_data(u, y), 2, 2, 1, offset="none")
+    Phi = np.column_stack([u[1:-1], u[:-2], -y[1:-1], -y[:-2]])
+    theta, *_ = np.linalg.lstsq(Phi, y[2:], rcond=None)
+    E = y[2:] - Phi @ theta
+    n, d = E.size, 4
+    V = float(E @ E) / n
+    np.testing.assert_allclose(r.params, theta, rtol=1e-10)
+    assert r.N == n
+    assert r.loss == pytest.approx(V, rel=1e-10)
+    assert r.aic == pytest.approx(n * np.log(V) + 2 * d, rel=1e-10)
+    assert r.bic == pytest.approx(n * np.log(V) + d * np.log(n), rel=1e-10)
+    assert r.fpe == pytest.approx(V * (1 + d / n) / (1 - d / n), rel=1e-10)
+
+
 def test_state_space_form_is_the_arx_predictor(gen):
     rng = np.random.default_rng(4)
     A, B, _ = gen.random_arx(2, 2, 1, 2, 1, rng)

@@ -174,6 +174,9 @@ def test_compare_skip_and_several_experiments(gen):
     num = sum(np.sum((exp.y[20:] - res.yhat[e][20:]) ** 2, axis=0) for e, exp in enumerate(exps))
     den = sum(np.sum((exp.y[20:] - exp.y[20:].mean(0)) ** 2, axis=0) for exp in exps)
     np.testing.assert_allclose(res.pooled_fit, 100 * (1 - np.sqrt(num / den)), rtol=1e-12)
+    # pooled RMSE: over all evaluated samples of both records (2 x 130)
+    np.testing.assert_allclose(res.pooled_rmse, np.sqrt(num / (2 * 130)), rtol=1e-12)
+    np.testing.assert_allclose(res.rmse[1], metrics.rmse(exps[1].y[20:], res.yhat[1][20:]), rtol=1e-12)
 
 
 @pytest.mark.parametrize(

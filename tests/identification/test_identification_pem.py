@@ -102,6 +102,11 @@ def test_pem_several_experiments_and_validation():
     m = pem.pem([est, est2], start, val=val)
     assert len(m.provenance["x0_per_experiment"]) == 2
     assert m.fit["validation"]["y1"] == pytest.approx(metrics.compare(m, val).fit[0, 0], rel=1e-12)
+    # accurate from both records: the poles to 0.01 (measured 0.0024) and the validation fit at the
+    # noise ceiling, 100 (1 - 0.3 / sqrt(1 + 0.3^2)) = 71.3 % (measured 71.7 %)
+    assert np.max(np.abs(np.sort_complex(np.linalg.eigvals(m.A)) - np.sort_complex(np.linalg.eigvals(A)))) < 0.01
+    assert m.fit["validation"]["y1"] > 70.5
+    assert m.provenance["pem"]["cost_final"] <= m.provenance["pem"]["cost_start"]
 
 
 def test_pem_jacobian_is_exact():

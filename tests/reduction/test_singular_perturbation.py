@@ -187,6 +187,22 @@ def test_epsilon_of_a_triangular_two_time_scale_model(mk, discrete):
     np.testing.assert_allclose(np.sort(np.abs(ts.full_poles)), np.sort(np.abs(both)), rtol=1e-9)
 
 
+@pytest.mark.parametrize("discrete", [False, True])
+def test_pole_shift_is_relative_to_the_full_pole(mk, discrete):
+    """A coupled pair, A = 10 [[-1, 1], [1, -100]]: the quasi-steady pole is 10 (-1 + 1/100) =
+    -9.9 and the full slow pole 10 (-101 + sqrt(99^2 + 4)) / 2 = -9.89899; the shift is their
+    distance over the full pole's size, 1.03e-4 (the absolute distance is ten times that)."""
+    sys = statespace([[-10.0, 10.0], [10.0, -1000.0]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]], 0)
+    if discrete:
+        sys = mk.discretize(sys, 1e-4)
+    ts = residualize(sys, [sys.state_labels[1]]).timescale
+    full_slow = 10.0 * (-101.0 + np.sqrt(99.0**2 + 4.0)) / 2.0
+    # the discrete residualisation of the sampled model differs from the continuous one by O(rate dt)
+    rel = 1e-3 if discrete else 1e-9
+    assert ts.pole_shift == pytest.approx(abs(-9.9 - full_slow) / abs(full_slow), rel=rel)
+    assert ts.epsilon == pytest.approx(9.9 / 1000.0, rel=rel)  # reduced pole over the boundary layer's A22
+
+
 def test_an_invalid_split_shows_epsilon_above_one(mk):
     # residualising the load velocity v (about 5 rad/s) while keeping the spool (150 rad/s) and the
     # flapper (5000 rad/s) inverts the time scales: epsilon >> 1 says so
