@@ -550,3 +550,24 @@ BAD = [
 def test_bad_input(mk, call, exc, match):
     with pytest.raises(exc, match=match):
         call(mk.servo_like())
+
+
+def test_the_newton_polish_brings_the_invariant_manifold_to_rounding():
+    """Slow modes that the kept coordinates see only weakly (cond(Q11) up to 4e4): the Schur
+    graph ``K = Q21 Q11^-1`` leaves a Riccati residual up to 2e-16 of ``|A| (1 + |K|)^2``, and
+    one Newton step on ``A21 + A22 K - K A11 - K A12 K = 0`` brings every case below 1e-17
+    (measured at most 2.7e-18)."""
+    from reduction.singular_perturbation import _invariant_manifold
+
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(100):
+        lam = np.concatenate([-rng.uniform(0.1, 1.0, 3), -rng.uniform(50.0, 200.0, 3)])
+        V = rng.standard_normal((6, 6))
+        V[:3, :3] *= 1e-3
+        A = V @ np.diag(lam) @ np.linalg.inv(V)
+        K = _invariant_manifold(A, 3, 0.0, ["a", "b", "c"], 1e10)
+        A11, A12, A21, A22 = A[:3, :3], A[:3, 3:], A[3:, :3], A[3:, 3:]
+        R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
+        worst = max(worst, np.linalg.norm(R) / (np.linalg.norm(A) * (1.0 + np.linalg.norm(K)) ** 2))
+    assert worst < 1e-17
