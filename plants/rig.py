@@ -562,6 +562,47 @@ def experiment(
 
     The seed of the excitation also seeds the sensors and disturbance, so one seed reproduces the
     whole record. The initial state defaults to the steady state at ``u0``.
+
+    Parameters
+    ----------
+    plant : Plant
+    exc : Excitation
+        The signal, its duration, sample time ``dt``, amplitudes per input and seed.
+    u0 : array_like, shape (nu,), optional
+        Operating inputs (absolute) [input units] about which the inputs are excited; inputs
+        without an amplitude stay at it. Default: the inputs of the plant's default operating point
+        (:meth:`~plants.base.Plant.operating_point` without arguments: a plant's default trim
+        where it has one).
+    x0 : array_like, shape (nx,), or OperatingPoint, optional
+        Initial state. Default: that default operating point's state without ``u0``, the steady
+        state at ``u0`` (``plant.operating_point(u0)``) with it.
+    sensors : Sensor or mapping output name -> Sensor, optional
+        Measurement models (default: ideal sensors).
+    disturbance : mapping input name -> float, optional
+        Standard deviation of a white process disturbance added to that input, held per sample
+        [input unit]; the Experiment's ``u`` is the command without it.
+    integrator : Integrator, optional
+        Override the plant's integrator.
+    centering : mapping input name -> (state name, gain), optional
+        Proportional centring loops (see :func:`run_experiment` and :class:`RigDefaults`).
+    check_dt : bool
+        Warn (:class:`SamplingWarning`, :func:`check_sampling`) when ``exc.dt`` is too coarse for
+        the output bandwidth of the plant linearised at its default operating point.
+
+    Returns
+    -------
+    Experiment
+        As :func:`run_experiment`; ``meta`` also holds the excitation settings (``"signal"``) and
+        ``"u0"``.
+
+    Raises
+    ------
+    OptionError
+        An amplitude for an unknown input, no input excited, or a signal the excitation cannot
+        build (a sine or chirp on several inputs, missing ``freqs``).
+    PlantError
+        ``u0 +/- amplitude`` outside an input's limits, or a trajectory that leaves the plant's
+        physical range.
     """
     if u0 is None:
         op = plant.operating_point()

@@ -79,7 +79,33 @@ def standard_records(plant: Plant, *, quick: bool = False, seed: int = 0) -> lis
 
 
 def standard_experiment(plant: Plant, record: str, *, quick: bool = False, seed: int = 0) -> Experiment:
-    """Simulate one standard record through the plant's rig sensors (and centring loops)."""
+    """Simulate one standard record through the plant's rig sensors (and centring loops).
+
+    Parameters
+    ----------
+    plant : Plant
+        A plant with :attr:`~plants.base.Plant.rig_defaults` (its sample time, amplitudes, clocks,
+        sensors, centring loops and operating inputs ``u0``).
+    record : {"prbs", "multisine", "steps"}
+        Which standard record (:data:`RECORDS`, module docstring).
+    quick : bool
+        Shorten the record to a third, but to no fewer than 200 clock periods of the slowest input
+        (:func:`standard_excitation`; tests, ``--quick``).
+    seed : int
+        Added to the record's fixed seed (0 for the shipped datasets).
+
+    Returns
+    -------
+    Experiment
+        As :func:`plants.rig.experiment`, excited about the rig's operating inputs (the plant's
+        operating point where the rig defaults give none), with ``meta["record"]`` and
+        ``meta["quick"]``.
+
+    Raises
+    ------
+    OptionError
+        A plant without rig defaults, an unknown record.
+    """
     rd: RigDefaults = plant.rig_defaults
     exc = standard_excitation(plant, record, quick=quick, seed=seed)
     u0 = rd.operating_input(plant) if rd.u0 else None

@@ -834,9 +834,28 @@ def delayest(
     (so they do not act as noise) are fitted for ``nk = nk_min .. nk_max``; the delay with the
     smallest loss is returned (ties: the smaller delay).
 
+    Parameters
+    ----------
+    data : Experiment or sequence of Experiment
+        Estimation records; regressors are built per record (no row straddles two records).
+    na : int
+        Number of lags of every output in each ARX model (``>= 0``).
+    nb : int
+        Number of coefficients of the input whose delay is tested (``>= 1``).
+    nk_min, nk_max : int
+        Smallest and largest delay tried [samples], ``0 <= nk_min <= nk_max``.
+    offset : {"mean", "none", "linear"}
+        Operating point handling, as in :func:`arx`.
+
     Returns
     -------
     ndarray of int, shape (ny, nu)
+        Delay [samples] from input ``j`` to output ``i``, in ``nk_min .. nk_max``.
+
+    Raises
+    ------
+    IdentificationError
+        Too few samples for the regressions up to ``nk_max``.
     """
     na = _lti.check_int("na", na, 0)
     nb = _lti.check_int("nb", nb, 1)
@@ -848,8 +867,13 @@ def delayest(
     ulags = {j: list(range(nk_min, nk_max + nb)) for j in range(nu)}
     cols = _Columns(ylags, ulags, ny, iv=False)
     rows = sum(max(0, N - cols.L) for N in prep.lengths)
-    if rows <= na + nu * (nk_max - nk_min + nb):
-        raise IdentificationError(f"delay estimation up to nk_max={nk_max} needs more than {rows} samples")
+    # each regression: ny na output lags, the other inputs' lags over the whole delay range, nb taps
+    d = ny * na + (nu - 1) * (nk_max - nk_min + nb) + nb
+    if rows <= d:
+        raise IdentificationError(
+            f"delay estimation up to nk_max={nk_max} fits {d} parameters per regression but the data give "
+            f"{rows} rows; use a longer record or a smaller na, nb or nk_max"
+        )
     R, _ = _regression_r(cols, list(prep.u), list(prep.y))
     out = np.zeros((ny, nu), dtype=np.int64)
     for i in range(ny):

@@ -447,6 +447,8 @@ def split(exp: Experiment, at: float | int) -> tuple[Experiment, Experiment]:
 
     Parameters
     ----------
+    exp : Experiment
+        The record (ground-truth states are split with it).
     at : float or int
         A fraction in (0, 1) of the samples for the first part, or an integer sample index
         ``2 <= at <= N-2`` where the second part starts (each part keeps at least 2 samples).
@@ -550,9 +552,23 @@ def resample(exp: Experiment, dt: float, *, max_denominator: int = 100) -> Exper
 
     Parameters
     ----------
+    exp : Experiment
     dt : float
         New sample time [s]; ``exp.dt / dt`` must be close to a fraction ``p/q`` with
         ``q <= max_denominator``.
+    max_denominator : int
+        Largest denominator ``q`` of the rational resampling factor ``p/q = exp.dt / dt``.
+
+    Returns
+    -------
+    Experiment
+        Sampled at ``dt`` (about ``N exp.dt / dt`` samples); ``exp`` itself when the factor is 1.
+
+    Raises
+    ------
+    DataError
+        A ``dt`` that is not positive and finite, a factor not close to such a fraction, or fewer
+        than 2 samples left.
     """
     if isinstance(dt, bool) or not isinstance(dt, int | float | np.integer | np.floating) or not (
         math.isfinite(dt) and dt > 0

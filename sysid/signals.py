@@ -310,6 +310,23 @@ def rbs(
 
     The mean hold time is ``1/p_switch`` samples; the spectrum is that of a first-order
     (telegraph) process, half power near ``p_switch/pi`` of the sample rate.
+
+    Parameters
+    ----------
+    N : int
+        Number of samples.
+    nu : int
+        Number of channels (independent of one another).
+    p_switch : float
+        Probability in (0, 1] that the level flips at a sample (1: it alternates every sample).
+    levels : (low, high)
+        The two levels.
+    seed : int or Generator, optional
+        Draws the start level of each channel and the switching instants.
+
+    Returns
+    -------
+    ndarray, shape (N, nu)
     """
     _check_n(N, nu)
     if not (0.0 < p_switch <= 1.0):
@@ -339,6 +356,26 @@ def gaussian(
     """Band-limited Gaussian noise: white noise with its DFT set to zero outside ``band``.
 
     The result is scaled to the requested sample standard deviation per channel.
+
+    Parameters
+    ----------
+    N : int
+        Number of samples.
+    nu : int
+        Number of channels (independent of one another).
+    band : (low, high)
+        Pass band as fractions of the Nyquist frequency, ``0 <= low < high <= 1``, on the DFT bins
+        of the whole record (the zero-frequency bin is always removed; ``mean`` sets the mean).
+        Default: the whole band (white noise).
+    std : float
+        Standard deviation of each channel over the record (> 0).
+    mean : float
+        Mean of each channel over the record.
+    seed : int or Generator, optional
+
+    Returns
+    -------
+    ndarray, shape (N, nu)
     """
     _check_n(N, nu)
     lo, hi = _check_band(band)
@@ -368,12 +405,24 @@ def steps(
 
     Parameters
     ----------
+    N : int
+        Number of samples.
+    nu : int
+        Number of channels (independent of one another).
     levels : (low, high)
         Bounds of the levels.
     hold : (min, max)
         Bounds of the hold time [samples], inclusive.
     n_levels : int, optional
-        Draw from this many equally spaced levels (``>= 2``) instead of uniformly in the bounds.
+        Draw from this many equally spaced levels (``>= 2``, both bounds included) instead of
+        uniformly in the bounds.
+    seed : int or Generator, optional
+        Draws the hold times and the levels.
+
+    Returns
+    -------
+    ndarray, shape (N, nu)
+        The last hold of each channel is cut at ``N``.
     """
     _check_n(N, nu)
     lo, hi = _check_levels(levels)
@@ -413,10 +462,22 @@ def sine(
 
     Parameters
     ----------
+    N : int
+        Number of samples, at ``t = 0, dt, ..., (N - 1) dt``.
     dt : float
         Sample time [s].
     freqs : float or sequence of float
         Frequencies [Hz], each below the Nyquist frequency ``1/(2 dt)``.
+    amplitudes : float or sequence of float
+        Amplitude ``a_i`` of each sine (one value for all of them).
+    phases : float or sequence of float
+        Phase ``phi_i`` [rad] of each sine at ``t = 0`` (one value for all of them).
+    offset : float
+        Constant added to the sum.
+
+    Returns
+    -------
+    ndarray, shape (N, 1)
     """
     _check_n(N)
     if not (dt > 0 and math.isfinite(dt)):
@@ -458,6 +519,16 @@ def multisine(
 
     Parameters
     ----------
+    N : int
+        Number of samples, a multiple of ``periods``.
+    nu : int
+        Number of channels.
+    band : (low, high)
+        Band of the tones as fractions of the Nyquist frequency, ``0 <= low < high <= 1``; the
+        zero-frequency and Nyquist bins are never used.
+    n_tones : int, optional
+        Tones per channel (``>= 1``), on a regular grid of the band's bins. Default: every bin in
+        the band (shared out among the channels when ``"zippered"``).
     periods : int
         Number of periods in the record (``N`` must be a multiple).
     phase : {"schroeder", "random", "min-crest"}
@@ -469,7 +540,14 @@ def multisine(
     channels : {"zippered", "random-phase"}
         For ``nu > 1``: ``"zippered"`` gives channel ``j`` every ``nu``-th tone starting at the
         ``j``-th (channels excite disjoint frequencies, so they are orthogonal); ``"random-phase"``
-        gives all channels the same tones with independent random phases.
+        gives all channels the same tones: channel 0 the phases of ``phase``, every other channel
+        independent random phases (all random with ``phase="random"``).
+    iterations : int
+        Number of swapping iterations with ``phase="min-crest"`` (the lowest crest factor met is
+        kept); unused otherwise.
+    seed : int or Generator, optional
+        Draws the phases of ``phase="random"`` and, with ``channels="random-phase"``, the start
+        phases of every channel but the first.
 
     Returns
     -------
@@ -550,7 +628,29 @@ def chirp(
     amplitude: float = 1.0,
     offset: float = 0.0,
 ) -> NDArray[np.float64]:
-    """Swept sine from ``f0`` to ``f1`` [Hz] over the record (:func:`scipy.signal.chirp`), shape (N, 1)."""
+    """Swept sine from ``f0`` to ``f1`` [Hz] over the record (:func:`scipy.signal.chirp`), shape (N, 1).
+
+    Parameters
+    ----------
+    N : int
+        Number of samples, at ``t = 0, dt, ..., (N - 1) dt``.
+    dt : float
+        Sample time [s].
+    f0, f1 : float
+        Instantaneous frequencies [Hz] at the first and at the last sample, each in
+        ``[0, 1/(2 dt))`` (below Nyquist); both positive for a logarithmic sweep.
+    method : {"linear", "logarithmic", "quadratic"}
+        How the instantaneous frequency moves from ``f0`` to ``f1`` (``scipy.signal.chirp``'s
+        methods; the quadratic one has its vertex at ``t = 0``).
+    amplitude : float
+        Amplitude of the sine; it starts at phase 0 (``offset`` at ``t = 0``).
+    offset : float
+        Constant added.
+
+    Returns
+    -------
+    ndarray, shape (N, 1)
+    """
     _check_n(N)
     if not (dt > 0 and math.isfinite(dt)):
         raise OptionError(f"dt={dt} must be a positive sample time")

@@ -302,6 +302,9 @@ def pid_place(
         Continuous, or discrete (converted by the inverse zero-order hold, a matrix logarithm).
     poles : array_like of complex
         Closed-loop poles in the s-plane [rad/s], conjugate pairs together.
+    inputs, controlled : str, optional
+        The one driven input and the one controlled output (defaults: the model's inputs, which
+        must then be a single one, and the model's only output).
     Tf : float
         Derivative filter time constant [s] (fixed, not designed).
 
@@ -413,6 +416,15 @@ def pid_tune(
 
     Parameters
     ----------
+    model : IdentifiedModel or control.StateSpace
+        A stable or integrating model: discrete (its ``dt`` is the controller's) or continuous
+        (then ``dt`` is required and the model is discretised with a zero-order hold).
+    inputs, controlled : str, optional
+        The one driven input and the one controlled (and measured) output (defaults: the model's
+        inputs, which must then be a single one, and the model's only output).
+    dt : float, optional
+        Sample time [s] of the PID the gains are tuned for; required for a continuous model, and
+        must equal a discrete model's.
     form : {"pid", "pi"}
     phase_margin : float
         Degrees, in (0, 90].
@@ -424,12 +436,16 @@ def pid_tune(
         the margin is reachable and the design loop stable.
     ti_td_ratio, filter_ratio : float
         ``Ti / Td`` and ``Td / Tf`` (PID only).
+    discretization : {"backward", "tustin"}
+        The discretisation of the PID assumed in the design (its frequency response and the
+        stability check of the loop); give :func:`pid` the same ``dt`` and ``discretization``.
 
     Returns
     -------
     PIDGains
-        With an explicit ``crossover``, a :class:`StabilityWarning` is issued when the design
-        loop is unstable (a plant with several crossovers).
+        Continuous-time gains for :func:`pid`. With an explicit ``crossover``, a
+        :class:`StabilityWarning` is issued when the design loop is unstable (a plant with several
+        crossovers).
 
     Raises
     ------

@@ -665,8 +665,47 @@ def simulate_model(
     not drive are held at ``hold`` (default their ``u0``). The sensor noise for a given ``seed``
     is the same realisation as :func:`simulate_plant`'s.
 
-    Parameters and returns as :func:`simulate_plant` (``system="model"``; ``input_limits`` are
-    the limits to apply besides the controller's, e.g. the plant's).
+    Parameters
+    ----------
+    model : IdentifiedModel or control.StateSpace
+        The whole model (every input and output, no reduction to a minimal realisation): discrete
+        at the controller's ``dt``, or continuous. A StateSpace has the operating point 0.
+    controller : Controller or ControlLaw
+        Its inputs and measured outputs must be the model's (by name).
+    reference : Reference or array_like, shape (N, nr)
+        A spec (sampled at the controller's ``dt`` about its ``r0``) or absolute samples; ``N``
+        is the length of the run.
+    hold : mapping input name -> float, optional
+        Values [input units] of the inputs the controller does not drive (default the model's
+        ``u0``); the model's state still starts at zero.
+    sensors : Sensor or mapping output name -> Sensor, optional
+        Measurement models of the measured outputs (default ideal); the noise as ``noise_std``
+        (an SNR refers to a whole record and is refused).
+    disturbance : mapping input name -> (N,) array or float, optional
+        Added to the model's inputs after the limits [input units], held over each interval.
+    disturbance_at_samples : mapping input name -> (N,) array or float, optional
+        The disturbance's values at the sampling instants, for the outputs with direct
+        feedthrough ``D`` from it (as in :func:`simulate_plant`). Every key must also be in
+        ``disturbance``.
+    seed : int
+        Seed of the sensor noise.
+    input_limits : array_like, shape (nu_c, 2), optional
+        Command limits to apply besides the controller's (the model has none of its own: give
+        the plant's to compare with :func:`simulate_plant`).
+
+    Returns
+    -------
+    LoopRun
+        ``system="model"``; ``y`` holds every model output, ``x`` the model's (deviation) states.
+        A run whose state exceeds :data:`DIVERGED` stops there (``failure``).
+
+    Raises
+    ------
+    OptionError
+        Channels the model lacks, bad sensors or disturbances, a discrete model whose sample time
+        is not the controller's.
+    DimensionError
+        A reference or disturbance of the wrong shape.
     """
     _check_law(controller)
     sys, _, _, _ = _sys_of(model)

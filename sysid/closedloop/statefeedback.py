@@ -340,6 +340,11 @@ def place(
 
     Parameters
     ----------
+    model : IdentifiedModel or control.StateSpace
+        The design model: discrete (its ``dt`` is the controller's) or continuous (then ``dt`` is
+        required and the model is discretised with a zero-order hold). It is restricted to the
+        chosen channels and their minimal realisation (:func:`design_model`); a StateSpace has the
+        operating point 0.
     poles : array_like of complex, optional
         Regulator poles in the z-plane, ``nx + nr`` of them with integral action (``nx`` without).
         Default: the model's stable poles faster than :data:`KEEP_FACTOR` times ``bandwidth``
@@ -353,6 +358,19 @@ def place(
     bandwidth : float, optional
         [rad/s] of the default poles; default the model's slowest natural frequency
         (:meth:`DesignModel.natural_frequency`).
+    observer_speedup : float
+        How many times faster than the regulator the default observer poles are (> 0; see
+        ``observer_poles``). Unused with explicit ``observer_poles``.
+    inputs : str or sequence of str, optional
+        Driven inputs (default: all the model's inputs); at least as many as controlled outputs.
+    measured : str or sequence of str, optional
+        Outputs the observer measures (default: the controlled ones).
+    controlled : str or sequence of str, optional
+        Outputs that follow references, a subset of ``measured`` (default: the measured ones when
+        given, else the model's only output).
+    dt : float, optional
+        Controller sample time [s]; required for a continuous model, and must equal a discrete
+        model's.
     integral : bool
         Integral action on the tracking errors (offset-free tracking under model error).
     feedforward : bool
@@ -365,6 +383,22 @@ def place(
     anti_windup : {"observer", "none"}
         ``"observer"``: the observer runs on the applied (saturated) command and the integrators
         use back-calculation with ``tracking_time`` (default :func:`_tracking_time`).
+    tracking_time : float, optional
+        Back-calculation time constant ``Tt`` [s] of the integrators, ``>= dt`` (under saturation
+        they decay with ``1 - dt/Tt`` per sample). Default :func:`_tracking_time`: the geometric
+        mean of the fastest and the slowest regulator time constants. Used only with
+        ``integral=True`` and ``anti_windup="observer"``.
+    u_limits : array_like, shape (nu, 2) (or (2,) for one input), optional
+        ``[low, high]`` command limits per driven input [input units, absolute] (default
+        unbounded), stored in the controller: the runner clips the command to them (and to the
+        plant's own limits) and the anti-windup acts on the clipped command. The pole placement
+        itself does not depend on them.
+
+    Returns
+    -------
+    Controller
+        ``kind="place"``; ``design`` holds the gains, the regulator and observer poles and the
+        estimator.
     """
     dm = design_model(model, inputs=inputs, measured=measured, controlled=controlled, dt=dt)
     _state_design_checks(dm, integral, "place")
@@ -512,7 +546,18 @@ def lqg(
         Shapes (nx, nx), (nu, nu), (nr, nr).
     W, V : array_like, optional
         Shapes (nx, nx), (nm, nm); give both or neither.
+    input_weight : float
+        ``rho > 0`` in the default ``R = rho diag(1/us^2)``: larger is gentler on the inputs.
+        Unused with an explicit ``R``.
+    u_limits : array_like, shape (nu, 2) (or (2,) for one input), optional
+        As for :func:`place`, and they also set the scales ``us`` of the default weights and noise:
+        the distance from ``u0`` to the nearer finite limit, else 1.
     Other parameters as :func:`place`.
+
+    Returns
+    -------
+    Controller
+        ``kind="lqg"``; ``design`` holds the gains, the weights, the noise covariances and the poles.
 
     Raises
     ------

@@ -268,6 +268,12 @@ def test_mimo_delayest(gen):
     y = gen.arx_simulate(A, B, u, 0.1 * rng.standard_normal((5000, 2)))
     # nb = 1: one coefficient per window, so a window holding the true first lag wins outright
     assert arx.delayest(_data(u, y), na=1, nb=1, nk_max=5).tolist() == [[1, 3], [2, 0]]
+    # too short for the regressions: 2 * 10 output lags + 6 lags of the other input + 1 tap = 27
+    # parameters, on 40 - 10 = 30 rows: fine; on 36 - 10 = 26 rows: refused
+    short = _data(u[:40], y[:40])
+    assert arx.delayest(short, na=10, nb=1, nk_max=5).shape == (2, 2)
+    with pytest.raises(IdentificationError, match="fits 27 parameters per regression but the data give 26 rows"):
+        arx.delayest(_data(u[:36], y[:36]), na=10, nb=1, nk_max=5)
 
 
 def test_validation_fit_and_iv_result_fields(gen):
