@@ -385,7 +385,8 @@ class LinearGaussianModel:
         if model.dt <= 0:
             raise DataError(
                 "the model is continuous-time (dt = 0); discretise it with the data's sample time "
-                "(control.sample_system) and give Q and R (LinearGaussianModel.from_statespace)"
+                "(control.sample_system) and give Q and R (LinearGaussianModel.from_statespace), or identify a "
+                "discrete model from the data (sysid identify)"
             )
         Sigma = np.asarray(model.noise_cov, dtype=np.float64)
         if not np.any(Sigma != 0):

@@ -876,6 +876,16 @@ class Plant(ABC):
             "parameters": self.params.table(),
             "integrator": self.integrator.describe(),
         }
+        rd = self.rig_defaults
+        if rd is not None:  # what ``sysid generate`` uses where an option is not given
+            d["rig"] = {
+                "dt": rd.dt,
+                "duration": rd.duration,
+                "amplitude": dict(rd.amplitude),
+                "clock": dict(rd.clock) if isinstance(rd.clock, Mapping) else rd.clock,
+                "order": rd.order,
+                "validation_duration": rd.validation_duration,
+            }
         if linearize:
             op = self.operating_point()
             sys = self.linearize(op)

@@ -185,6 +185,10 @@ class Excitation:
                 raise OptionError(f"amplitude of {k!r} must be a finite number >= 0, got {a!r}")
         object.__setattr__(self, "amplitude", dict(self.amplitude))
         object.__setattr__(self, "freqs", tuple(float(f) for f in self.freqs))
+        if self.band is not None and self.kind != "multisine":
+            raise OptionError(f"band applies to a multisine, not a {self.kind}; leave it out (the clock sets its band)")
+        if self.freqs and self.kind not in ("sine", "chirp"):
+            raise OptionError(f"freqs apply to a sine or a chirp, not a {self.kind}; leave them out")
 
     @property
     def N(self) -> int:

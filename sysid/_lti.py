@@ -1149,7 +1149,7 @@ def finish(
     if not stable:
         msg = (
             f"the identified {method} model is unstable (spectral radius {rho:.6g} >= 1); "
-            "use stable=True, another order, or check the data"
+            "use stable=True (sysid identify --stable), another order, or check the data"
         )
         warn_list.append(msg)
         warnings.warn(msg, StabilityWarning, stacklevel=3)

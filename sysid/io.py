@@ -354,6 +354,11 @@ def parse_csv_table(text: str, path: Path) -> tuple[list[str], NDArray[np.float6
         header.pop()
     if not header:
         raise FileFormatError(f"{path} has no header row")
+    if all(_is_float(h) for h in header):
+        raise FileFormatError(
+            f"{path} starts with a row of numbers, not column names; add a header row (e.g. t,u,y), or "
+            "give a headerless table as a whitespace-separated .dat file"
+        )
     ncol = len(header)
     data = np.empty((len(rows) - 1, ncol))
     for k, r in enumerate(rows[1:], start=2):
@@ -391,7 +396,7 @@ def _check_time(t: NDArray[np.float64], dt: float | None, path: Path | str) -> f
             f"of {step:.6g} s); resample it to a uniform grid first"
         )
     if dt is not None and abs(step - dt) > TIME_UNIFORMITY_RTOL * dt:
-        raise DataError(f"{path}: time column step {step:.6g} s differs from dt={dt:g} s")
+        raise DataError(f"{path}: time column step {step:.6g} s differs from dt={dt:g} s; leave --dt out")
     return float(step)
 
 
@@ -507,6 +512,12 @@ def read_csv(
     header, table = parse_csv_table(text, p)
     cols = {h: table[:, j] for j, h in enumerate(header)}
     for c in ins + outs:
+        where = [j for j, h in enumerate(header) if h == c]
+        if len(where) > 1:
+            raise DataError(
+                f"{p} has {len(where)} columns named {c!r} (columns {', '.join(map(str, where))}); rename them "
+                "so that each channel has one"
+            )
         if c not in cols:
             raise DataError(f"{p} has no column {c!r}; its columns are {', '.join(header)}")
         if np.isnan(cols[c]).any():
@@ -551,17 +562,26 @@ def _mat_vector(d: Mapping[str, Any], spec: str, path: Path) -> NDArray[np.float
     )
 
 
-def _dt_from_vars(d: Mapping[str, Any], path: Path) -> tuple[float, float]:
-    """Sample time from a ``t``/``time`` vector, or a ``Ts``/``dt`` or ``fs`` scalar in the file."""
+def _dt_from_vars(d: Mapping[str, Any], path: Path, dt: float | None = None) -> tuple[float, float]:
+    """Sample time from a ``t``/``time`` vector, or a ``Ts``/``dt`` or ``fs`` scalar in the file.
+
+    A given ``dt`` is used where the file has none, and must agree with the file's otherwise.
+    """
     for tname in ("t", "time"):
         if tname in d and np.asarray(d[tname]).size > 1:
             t = np.asarray(d[tname], dtype=np.float64).ravel()
-            return _check_time(t, None, path), float(t[0])
+            return _check_time(t, dt, path), float(t[0])
     for name, inv in (("Ts", False), ("dt", False), ("fs", True)):
         if name in d and np.asarray(d[name]).size == 1:
             v = float(np.asarray(d[name]).ravel()[0])
             if v > 0:
-                return (1.0 / v if inv else v), 0.0
+                step = 1.0 / v if inv else v
+                if dt is not None and abs(step - dt) > TIME_UNIFORMITY_RTOL * dt:
+                    raise DataError(f"{path}: its {name} gives a sample time of {step:.6g} s, not dt={dt:g} s; "
+                                    "leave --dt out")  # fmt: skip
+                return step, 0.0
+    if dt is not None:
+        return float(dt), 0.0
     raise OptionError(f"{path} holds no time vector or Ts/fs variable; give the sample time with --dt")
 
 
@@ -587,8 +607,7 @@ def _read_arrays(
         if tname in d and np.asarray(d[tname]).size not in (1, n):
             raise DataError(f"{p}: the time vector {tname!r} has {np.asarray(d[tname]).size} samples but the channels "
                             f"have {n}; they must be equally long")
-    if dt is None:
-        dt, t0 = _dt_from_vars(d, p)
+    dt, t0 = _dt_from_vars(d, p, dt)
     return _finish(cols, ins, outs, float(dt), t0, samples, p, units, {"source_format": fmt})
 
 
@@ -718,6 +737,18 @@ def read_dat(
     return _finish(cols, names_in, names_out, float(dt), 0.0, samples, p, units, {"source_format": "dat"})
 
 
+def _is_sidecar(json_path: Path) -> bool:
+    """Whether ``json_path`` is a dataset sidecar: a model saved as ``NAME.json`` beside a plain
+    ``NAME.csv`` (``sysid identify NAME.csv -o NAME.json``) leaves the CSV a plain CSV."""
+    if not json_path.is_file():
+        return False
+    try:
+        fmt = json.loads(json_path.read_text(encoding="utf-8")).get("format")
+    except (OSError, ValueError, AttributeError):
+        return True  # a damaged sidecar: read_dataset names the problem
+    return fmt == DATASET_FORMAT or not (isinstance(fmt, str) and fmt.startswith("sysid-"))
+
+
 def load_experiment(
     path: str | os.PathLike[str],
     *,
@@ -757,7 +788,7 @@ def load_experiment(
     p = Path(path)
     ext = p.suffix.lower()
     csv_path, json_path = dataset_paths(p)
-    if ext == ".json" or (ext in (".csv", "") and json_path.is_file()):
+    if ext == ".json" or (ext in (".csv", "") and _is_sidecar(json_path)):
         exp = read_dataset(p)
         if dt is not None and abs(dt - exp.dt) > 1e-12 * exp.dt:
             raise OptionError(f"{p} is a dataset with dt={exp.dt:g} s; --dt {dt:g} contradicts it (leave it out)")

@@ -319,6 +319,13 @@ class IdentifiedModel:
         nx, nu, ny = self.nx, self.nu, self.ny
         set_(self, "K", _mat("K", self.K, (nx, ny)))
         set_(self, "noise_cov", _mat("noise_cov", self.noise_cov, (ny, ny)))
+        Sig = self.noise_cov
+        if ny and (not np.allclose(Sig, Sig.T, rtol=1e-8, atol=0.0) or np.min(np.linalg.eigvalsh(0.5 * (Sig + Sig.T)))
+                   < -1e-10 * max(float(np.max(np.abs(Sig))), np.finfo(float).tiny)):  # fmt: skip
+            raise DataError(
+                "noise_cov is not a covariance (it must be symmetric positive semidefinite); re-identify the "
+                "model or correct the matrix"
+            )
         set_(self, "x0", _vec("x0", self.x0, nx))
         set_(self, "u0", _vec("u0", self.u0, nu))
         set_(self, "y0", _vec("y0", self.y0, ny))

@@ -323,7 +323,7 @@ def pem(
         what = "simulation" if focus == "simulation" else "predictor"
         raise IdentificationError(
             f"the start model's {what} is unstable (spectral radius {_lti.spectral_radius(F0):.6g}); "
-            "start from a stable model (n4sid(..., stable=True))"
+            "start from a stable model (n4sid(..., stable=True); sysid identify --stable)"
         )
     # balanced coordinates of the part the criterion sees
     if _lti.spectral_radius(A) < 1.0:

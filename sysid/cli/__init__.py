@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -86,7 +87,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return 2
         try:
-            return int(args.func(args) or 0)
+            status = int(args.func(args) or 0)
+            sys.stdout.flush()  # inside the handler: a closed pipe is reported here, not at exit
+            return status
+        except BrokenPipeError:
+            # the reader went away (``sysid plants X | head -1``): stop quietly, as other tools do;
+            # stdout goes to devnull so that the interpreter's final flush cannot fail again
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            return 1
         except SysIdError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

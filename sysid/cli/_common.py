@@ -10,7 +10,7 @@ from typing import Any
 
 from sysid.data import Experiment
 from sysid.errors import DataError, OptionError, OutputExistsError
-from sysid.io import dumps_json, load_experiment, parse_sample_range
+from sysid.io import dataset_paths, dumps_json, load_experiment, parse_sample_range
 
 __all__ = [
     "add_data_args",
@@ -97,16 +97,36 @@ def add_output_args(p: argparse.ArgumentParser, *, required: bool = True, what: 
     p.add_argument("--force", action="store_true", help="overwrite existing output files")
 
 
-def check_output(path: str | Path, force: bool, *extra: str | Path) -> None:
-    """Refuse early, before any work: an output that exists without ``--force``, or whose folder is missing."""
+#: the argument names under which the commands take input files
+INPUT_ARGS = ("data", "val", "model", "source")
+
+
+def _input_files(args: argparse.Namespace | None) -> set[Path]:
+    """The files a command reads (a dataset ``NAME`` is its ``NAME.csv`` and ``NAME.json``)."""
+    out: set[Path] = set()
+    for name in INPUT_ARGS:
+        v = getattr(args, name, None) if args is not None else None
+        if isinstance(v, str) and v:
+            out.add(Path(v).resolve())
+            if name in ("data", "val"):
+                out.update(q.resolve() for q in dataset_paths(Path(v)) if q.exists())
+    return out
+
+
+def check_output(path: str | Path, force: bool, *extra: str | Path, args: argparse.Namespace | None = None) -> None:
+    """Refuse early, before any work: an output that is a directory, exists without ``--force``,
+    has no folder, or is one of the command's own input files (``args``; even with ``--force``)."""
+    reads = _input_files(args)
     for p in (path, *extra):
         if p is None:
             continue
         p = Path(p)
-        if p.exists() and not force:
-            raise OutputExistsError(f"{p} exists; pass --force to replace it")
         if p.is_dir():
             raise OutputExistsError(f"{p} is a directory; give a file name")
+        if p.resolve() in reads:
+            raise OutputExistsError(f"{p} is an input of this command; write the output to another file")
+        if p.exists() and not force:
+            raise OutputExistsError(f"{p} exists; pass --force to replace it")
         if not p.parent.is_dir():
             raise DataError(f"folder {p.parent} does not exist; create it first")
 

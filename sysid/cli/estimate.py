@@ -207,7 +207,7 @@ def _plant_filter(args: argparse.Namespace, exp: Any, filt: str) -> tuple[Any, d
     if extra_out:
         raise DataError(
             f"the data's outputs {extra_out} are not outputs of {plant.name} ({', '.join(plant.output_names)}); "
-            "select the measured plant outputs (sysid.data.select) or rename them"
+            "select the measured plant outputs with --outputs, or rename them"
         )
     outputs = list(exp.output_names)
     missing_in = [i for i in plant.input_names if i not in exp.input_names]
@@ -282,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
     from estimators.consistency import whiteness_test
     from sysid.io import atomic_write
 
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     filt = _check_options(args)
     exp = load_data(args)
     if args.model is not None:

@@ -392,7 +392,7 @@ def _fixed(items: list[str]) -> dict[str, float]:
 
 
 def run_friction(args: argparse.Namespace) -> int:
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     w, y, units, prov = _points(
         args, "friction", "velocity", "torque", VELOCITY_NAMES, TORQUE_NAMES, "velocity", "torque"
     )
@@ -424,7 +424,7 @@ def run_friction(args: argparse.Namespace) -> int:
 
 
 def run_leakage(args: argparse.Namespace) -> int:
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     p, q, units, prov = _points(args, "leakage", "pressure", "flow", PRESSURE_NAMES, FLOW_NAMES, "pressure", "flow")
     opts: dict[str, Any] = dict(
         model=args.model,
@@ -498,7 +498,7 @@ def _series(
 def run_idim(args: argparse.Namespace) -> int:
     from sysid.idim import idim_ls, idim_validate
 
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     q, tau, dt, prov = _series(args.data, args, parse_samples(args.samples))
     val = _series(args.validate, args, None) if args.validate else None
     opts = dict(cutoff=args.cutoff, filter_order=args.filter_order, decimation=args.decimation, border=args.border)

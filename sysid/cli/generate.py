@@ -6,6 +6,8 @@ import argparse
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from plants import get_plant
 from plants.base import Plant
 from plants.rig import SIGNALS, Excitation, RigDefaults, Sensor, excitation_signal, experiment, rig_test_method
@@ -63,6 +65,10 @@ def _amplitudes(plant: Plant, rd: RigDefaults, items: list[str] | None) -> dict[
     return amp
 
 
+#: the longest record ``generate`` simulates [samples]: about 8 GB while simulating
+MAX_SAMPLES = 5_000_000
+
+
 def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor], RigDefaults]:
     """Plant, excitation and sensors from the options and the plant's rig defaults."""
     plant = get_plant(args.plant)
@@ -81,6 +87,13 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
         freqs = tuple(parse_floats(args.freq, "--freq"))
     elif signal in ("sine", "chirp"):
         raise OptionError(f"a {signal} needs --freq ({'F1[,F2,...]' if signal == 'sine' else 'F0,F1'} in Hz)")
+    duration = args.duration if args.duration is not None else rd.duration
+    dt = args.dt if args.dt is not None else rd.dt
+    if round(duration / dt) > MAX_SAMPLES:
+        raise OptionError(
+            f"{duration:g} s at dt={dt:g} s is {round(duration / dt):,} samples, more than the {MAX_SAMPLES:,} a "
+            "record may hold (about 1.6 kB of memory each while simulating); shorten --duration or raise --dt"
+        )
     exc = Excitation(
         kind=signal,
         duration=args.duration if args.duration is not None else rd.duration,
@@ -122,7 +135,14 @@ def run(args: argparse.Namespace) -> int:
     else:
         plant, exc, sensors, rd = build(args)
         u0 = rd.operating_input(plant) if rd.u0 else None
-        excitation_signal(plant, exc, u0)  # amplitude and input-limit errors before any progress line
+        U = excitation_signal(plant, exc, u0)  # amplitude and input-limit errors before any progress line
+        flat = [n for n in exc.amplitude if exc.amplitude[n] > 0 and np.ptp(U[:, plant.index("input", n)]) == 0.0]
+        if flat:
+            raise OptionError(
+                f"the {exc.kind} leaves {', '.join(flat)} constant over the {exc.N} samples (a clock or hold as "
+                "long as the record, or a 0 Hz sine): nothing to identify from; lengthen --duration, shorten "
+                "--clock or raise --freq"
+            )
         progress(f"simulating {plant.name}: {exc.kind}, {exc.duration:g} s at dt={exc.dt:g} s ...")
         exp = experiment(plant, exc, u0=u0, sensors=sensors, centering=dict(rd.centering) or None)
     write_dataset(exp, args.output, overwrite=args.force)

@@ -409,7 +409,7 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
 
 
 def run(args: argparse.Namespace) -> int:
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     if args.t_final is not None and not (np.isfinite(args.t_final) and args.t_final > 0):
         raise OptionError(f"--t-final {args.t_final} must be a positive number of seconds")
     source = _load_source(args.source)

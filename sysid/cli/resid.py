@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "resid",
         help="residual analysis: whiteness and independence from the inputs",
-        description="Residual autocorrelation and input cross-correlation with 99 %% bounds and chi-square tests.",
+        description="Residual autocorrelation and input cross-correlation with 99 % bounds and chi-square tests.",
         epilog=EXAMPLE,
         formatter_class=Formatter,
     )

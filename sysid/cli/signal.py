@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from sysid import signals
 from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, seed
 from sysid.data import Experiment
@@ -36,20 +38,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--levels", metavar="LO,HI", default="-1,1", help="levels or bounds (default -1,1)")
     p.add_argument("--band", metavar="LO,HI", help="band as fractions of Nyquist (gaussian, multisine, prbs)")
     p.add_argument("--order", type=int, help="prbs: register length")
-    p.add_argument("--clock", type=int, default=1, help="prbs: samples per bit (default 1)")
+    p.add_argument("--clock", type=int, help="prbs: samples per bit (default 1)")
     p.add_argument("--channels", help="prbs: shifted|independent; multisine: zippered|random-phase")
-    p.add_argument("--p-switch", type=float, default=0.5, help="rbs: switching probability (default 0.5)")
-    p.add_argument("--hold", metavar="MIN,MAX", default="10,100", help="steps: hold time bounds [samples]")
+    p.add_argument("--p-switch", type=float, help="rbs: switching probability (default 0.5)")
+    p.add_argument("--hold", metavar="MIN,MAX", help="steps: hold time bounds [samples] (default 10,100)")
     p.add_argument("--tones", type=int, help="multisine: number of tones per channel")
-    p.add_argument("--periods", type=int, default=1, help="multisine: periods in the record (default 1)")
-    p.add_argument("--phase", default="min-crest", help="multisine: schroeder|random|min-crest")
+    p.add_argument("--periods", type=int, help="multisine: periods in the record (default 1)")
+    p.add_argument("--phase", help="multisine: schroeder|random|min-crest (default min-crest)")
     p.add_argument("--freq", metavar="F1,F2", help="sine: frequencies [Hz]")
     p.add_argument("--f0", type=float, help="chirp: start frequency [Hz]")
     p.add_argument("--f1", type=float, help="chirp: end frequency [Hz]")
-    p.add_argument("--method", default="linear", help="chirp: linear|logarithmic|quadratic")
+    p.add_argument("--method", help="chirp: linear|logarithmic|quadratic (default linear)")
     p.add_argument("--json", action="store_true", help="print what was written as JSON on stdout")
     add_output_args(p, what="output dataset NAME (writes NAME.csv and NAME.json)")
     p.set_defaults(func=run)
+
+
+#: the options that belong to some kinds only (given for another: refused)
+OWN = {
+    "order": ("prbs",), "clock": ("prbs",), "channels": ("prbs", "multisine"), "p_switch": ("rbs",),
+    "hold": ("steps",), "tones": ("multisine",), "periods": ("multisine",), "phase": ("multisine",),
+    "freq": ("sine",), "f0": ("chirp",), "f1": ("chirp",), "method": ("chirp",),
+    "band": ("prbs", "gaussian", "multisine"),
+}  # fmt: skip
+#: their defaults where they apply
+DEFAULTS = {"clock": 1, "p_switch": 0.5, "hold": "10,100", "periods": 1, "phase": "min-crest", "method": "linear"}
 
 
 def make_signal(args: argparse.Namespace):
@@ -57,6 +70,13 @@ def make_signal(args: argparse.Namespace):
     kind = args.kind
     if kind not in signals.SIGNAL_KINDS:
         raise OptionError(f"unknown signal kind {kind!r}; use one of {', '.join(signals.SIGNAL_KINDS)}")
+    given = [o for o, kinds in OWN.items() if getattr(args, o) is not None and kind not in kinds]
+    if given:
+        o = given[0]
+        raise OptionError(f"--{o.replace('_', '-')} applies to {' and '.join(OWN[o])}, not to a {kind}; leave it out")
+    for o, v in DEFAULTS.items():
+        if getattr(args, o) is None:
+            setattr(args, o, v)
     lo, hi = parse_floats(args.levels, "--levels", 2)
     band = tuple(parse_floats(args.band, "--band", 2)) if args.band else None
     N, nu = args.n, args.nu
@@ -100,6 +120,12 @@ def make_signal(args: argparse.Namespace):
         x = signals.chirp(N, args.dt, args.f0, args.f1, method=args.method, amplitude=(hi - lo) / 2,
                           offset=(hi + lo) / 2)
         settings.update(f0=args.f0, f1=args.f1, method=args.method, levels=[lo, hi])
+    flat = [j for j in range(x.shape[1]) if np.ptp(x[:, j]) == 0.0]
+    if flat:
+        raise OptionError(
+            f"the {kind} is constant over its {N} samples (channel {flat[0]}: a clock or hold longer than the "
+            "record, a 0 Hz sine or equal levels); shorten the clock or hold, raise --n or the frequency"
+        )
     return x, settings
 
 

@@ -54,14 +54,14 @@ REPORT_FORMAT = "sysid-closedloop/1"
 
 EXAMPLE = """examples:
   sysid validate servo.json --plant servo_cylinder --controller pid --controlled x -o servo_pid.json
-  sysid validate servo.json --plant servo_cylinder --controller lqg --controlled x --reference prbs \
+  sysid validate servo.json --plant servo_cylinder --controller lqg --controlled x --reference prbs \\
       --duration 4 --json -o r.json
-  sysid validate pump.json --plant swashplate_pump --controller pole --controlled theta --input V \
+  sysid validate pump.json --plant swashplate_pump --controller pole --controlled theta --input V \\
       --bandwidth 40 --threshold 85 -o pump_pole.json
-  sysid validate vane.json --plant rotary_vane --controller flatness --input U --controlled psi \
+  sysid validate vane.json --plant rotary_vane --controller flatness --input U --controlled psi \\
       --amplitude 0.2 --duration 4 -o vane_flat.json
   sysid validate car.json --plant quarter_car --controller skyhook --input i --controlled d -o sky.json
-  sysid validate pump.json --plant swashplate_pump --controller pid-de --input V --controlled theta \
+  sysid validate pump.json --plant swashplate_pump --controller pid-de --input V --controlled theta \\
       --set maxiter=4 -o pump_de.json
 """
 
@@ -285,7 +285,7 @@ def _check_reference_range(plant: Any, output: str, amplitude: float) -> None:
 def run(args: argparse.Namespace) -> int:
     from plants import get_plant
 
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     for v, o in (
         (args.amplitude, "--amplitude"),
         (args.duration, "--duration"),

@@ -466,7 +466,7 @@ def pid_tune(
     if dm.nx and np.max(np.abs(np.linalg.eigvals(dm.A))) > 1.0 + 1e-9:
         raise OptionError(
             "pid_tune shapes the loop of a stable (or integrating) model; this one is unstable, and the phase margin "
-            "alone does not say whether the loop is stable: use pid_place, place or lqg"
+            "alone does not say whether the loop is stable: use pid_place, place or lqg (--controller pole|lqg)"
         )
     sign = _low_frequency_sign(dm)
     w_cap = 0.5 / h
@@ -567,5 +567,5 @@ def pid_tune(
     raise OptionError(
         f"no crossover up to the phase rule's gives a stable {form.upper()} loop with {pm:g} degrees of margin"
         + (f" ({last})" if last else "")
-        + "; give crossover= or use pid_place, place or lqg"
+        + "; give crossover= or use pid_place, place or lqg (--controller pole|lqg)"
     )

@@ -168,3 +168,129 @@ def test_resid_refuses_a_constant_input(capsys, tmp_path, servo_model):
     code, _, err = run(capsys, ["resid", str(servo_model), str(tmp_path / "const")])
     assert code == 2
     _one_error(err, "is constant over the record")
+
+
+# ---------------------------------------------------------------------------------------------
+# a second audit: inputs that gave wrong results silently, a traceback or an exhausted machine
+# ---------------------------------------------------------------------------------------------
+def _plain_csv(path, header="t,u,y", n=300):
+    t = np.arange(n) * 0.01
+    u = np.sin(3 * t) + np.random.default_rng(0).standard_normal(n)
+    y = np.convolve(u, [0.0, 0.5, 0.3])[:n]
+    np.savetxt(path, np.c_[t, u, y], delimiter=",", header=header, comments="")
+    return path
+
+
+def test_a_closed_output_pipe_ends_quietly():
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen([sys.executable, "-m", "sysid", "plants", "vapor_compression", "--linearize"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    proc.stdout.readline()
+    proc.stdout.close()  # as `| head -1` does
+    err = proc.stderr.read().decode()
+    proc.wait(timeout=120)
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def test_duplicate_and_numeric_headers_are_refused(capsys, tmp_path):
+    dup = _plain_csv(tmp_path / "dup.csv", header="t,y,y")
+    code, _, err = run(capsys, ["info", str(dup), "--inputs", "y", "--outputs", "t"])
+    assert code == 2
+    _one_error(err, "has 2 columns named 'y' (columns 1, 2)")
+    bare = tmp_path / "bare.csv"
+    bare.write_text("0,1,2\n0.1,2,3\n0.2,3,5\n")
+    code, _, err = run(capsys, ["info", str(bare), "--inputs", "1", "--outputs", "2", "--dt", "0.1"])
+    assert code == 2
+    _one_error(err, "starts with a row of numbers, not column names")
+
+
+def test_a_model_saved_beside_its_plain_csv_leaves_the_csv_readable(capsys, tmp_path):
+    data = _plain_csv(tmp_path / "train.csv")
+    code, _, _ = run(capsys, ["identify", str(data), "--inputs", "u", "--outputs", "y", "--method", "arx", "-o",
+                              str(tmp_path / "train.json")])  # fmt: skip
+    assert code == 0
+    code, out, err = run(capsys, ["compare", str(tmp_path / "train.json"), str(data), "--inputs", "u", "--outputs", "y"])
+    assert code == 0, err
+
+
+def test_an_output_that_is_the_commands_input_is_refused_even_with_force(capsys, sine):
+    before = {p: p.read_bytes() for p in (sine.with_suffix(".csv"), sine.with_suffix(".json"))}
+    for out in (".json", ".csv"):
+        code, _, err = run(capsys, ["identify", str(sine), "--method", "arx", "-o", str(sine.with_suffix(out)),
+                                    "--force"])  # fmt: skip
+        assert code == 2
+        _one_error(err, "is an input of this command")
+    assert {p: p.read_bytes() for p in before} == before
+    code, _, err = run(capsys, ["identify", str(sine), "--method", "arx", "-o", str(sine.parent)])
+    _one_error(err, "is a directory")
+
+
+def test_dt_that_contradicts_a_mat_files_time_vector_is_refused(capsys, tmp_path):
+    import scipy.io
+
+    t = np.arange(200) * 0.01
+    scipy.io.savemat(tmp_path / "r.mat", {"t": t, "u": np.sin(t), "y": np.cos(t)})
+    code, _, err = run(capsys, ["info", str(tmp_path / "r.mat"), "--inputs", "u", "--outputs", "y", "--dt", "0.02"])
+    assert code == 2
+    _one_error(err, "differs from dt=0.02 s; leave --dt out")
+    scipy.io.savemat(tmp_path / "s.mat", {"Ts": 0.01, "u": np.sin(t), "y": np.cos(t)})
+    code, _, err = run(capsys, ["info", str(tmp_path / "s.mat"), "--inputs", "u", "--outputs", "y", "--dt", "0.02"])
+    _one_error(err, "its Ts gives a sample time of 0.01 s, not dt=0.02 s")
+    assert run(capsys, ["info", str(tmp_path / "s.mat"), "--inputs", "u", "--outputs", "y", "--dt", "0.01"])[0] == 0
+
+
+def test_an_impossible_noise_covariance_in_a_model_file_is_refused(capsys, tmp_path, sine):
+    import json
+
+    assert run(capsys, ["identify", str(sine), "--method", "arx", "-o", str(tmp_path / "m.json")])[0] == 0
+    d = json.loads((tmp_path / "m.json").read_text())
+    d["noise_cov"] = [[-1.0]]
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    code, _, err = run(capsys, ["compare", str(tmp_path / "bad.json"), str(sine)])
+    assert code == 2
+    _one_error(err, "bad.json: noise_cov is not a covariance")
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--duration", "0.5", "--dt", "1e-8"], "50,000,000 samples, more than the 5,000,000"),
+        (["--duration", "1", "--signal", "prbs", "--band", "0,0.2"], "band applies to a multisine, not a prbs"),
+        (["--duration", "1", "--signal", "prbs", "--freq", "5"], "freqs apply to a sine or a chirp"),
+        (["--duration", "1", "--signal", "sine", "--freq", "0"], "leaves i constant over the 1000 samples"),
+    ],
+)
+def test_generate_refuses_records_without_excitation_or_memory(capsys, tmp_path, argv, match):
+    code, _, err = run(capsys, ["generate", "servo_cylinder", *argv, "-o", str(tmp_path / "g")])
+    assert code == 2
+    _one_error(err, match)
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["sine", "--freq", "0"], "the sine is constant over its 100 samples"),
+        (["prbs", "--clock", "1000"], "the prbs is constant"),
+        (["steps", "--hold", "500,600"], "the steps is constant"),
+        (["gaussian", "--clock", "5"], "--clock applies to prbs, not to a gaussian"),
+        (["gaussian", "--tones", "5"], "--tones applies to multisine, not to a gaussian"),
+        (["rbs", "--method", "linear"], "--method applies to chirp, not to a rbs"),
+    ],
+)
+def test_signal_refuses_constant_signals_and_foreign_options(capsys, tmp_path, argv, match):
+    code, _, err = run(capsys, ["signal", *argv, "--n", "100", "--dt", "0.01", "-o", str(tmp_path / "s")])
+    assert code == 2
+    _one_error(err, match)
+    assert not list(tmp_path.iterdir())
+
+
+def test_plants_json_has_the_rig_settings_generate_help_points_to(capsys):
+    import json
+
+    code, out, _ = run(capsys, ["plants", "servo_cylinder", "--json"])
+    assert code == 0
+    rig = json.loads(out)["rig"]
+    assert rig["dt"] == 1e-3 and rig["amplitude"] == {"i": 2e-3} and rig["clock"] == 5e-3
