@@ -65,9 +65,11 @@ is the rest of the window, ``f = s - p >= p``. ``horizon=h`` gives ``p = f = h``
 
 Order selection (``order="auto"``)
 ----------------------------------
-For each candidate order (default ``1 .. min(10, (f-1) ny)``) the model is estimated (steps 4-6
-reuse the one SVD) and scored by the one-step prediction errors on the estimation data (initial
-state estimated): ``AIC = N ln det(Lambda) + 2 d``, ``BIC = N ln det(Lambda) + d ln N``
+For each candidate order (default ``1 .. min(10, p ny, (f-1) ny)`` for a given horizon, else
+``1 .. 10`` capped at the largest order whose shortest window fits the records; a cap below 10
+is noted in ``provenance["subspace"]["note"]``) the model is estimated (steps 4-6 reuse the one
+SVD) and scored by the one-step prediction errors on the estimation data (initial state
+estimated): ``AIC = N ln det(Lambda) + 2 d``, ``BIC = N ln det(Lambda) + d ln N``
 (Akaike; Rissanen/Schwarz; Ljung [6]_, ch. 16), ``d = n (nu + 2 ny) + ny nu [feedthrough]`` the
 number of free parameters of the innovations form, and, with ``val`` data, by the simulation fit
 on them. The order picked is, by ``criterion``: ``"bic"`` (default; consistent) the smallest BIC,
@@ -577,43 +579,111 @@ def _bd_schur(
 # ---------------------------------------------------------------------------------------------
 # public API
 # ---------------------------------------------------------------------------------------------
+def _parse_horizon(horizon: int | tuple[int, int]) -> tuple[int, int, bool]:
+    """``(p, f, both)`` of a given horizon (``both``: one value for p and f)."""
+    if isinstance(horizon, tuple | list) and len(horizon) == 2:
+        return _lti.check_int("horizon p", horizon[0], 1), _lti.check_int("horizon f", horizon[1], 2), False
+    h = _lti.check_int("horizon", horizon, 2)
+    return h, h, True
+
+
+class _Window:
+    """Which Hankel windows the records allow: at least two Hankel rows per column,
+    ``sum_e (N_e - w + 1) >= 2 w (nu + ny)``, and no window longer than the shortest record."""
+
+    def __init__(self, prep: Prepared) -> None:
+        self.nu, self.ny = prep.nu, prep.ny
+        self.n_exp, self.N_min, self.N_tot = len(prep.u), min(prep.lengths), sum(prep.lengths)
+
+    def fits(self, w: int) -> bool:
+        return w <= self.N_min and self.N_tot - self.n_exp * (w - 1) >= 2 * w * (self.nu + self.ny)
+
+    def largest(self) -> int:
+        """The longest window that fits (``fits`` is monotone in ``w``)."""
+        return min(self.N_min, (self.N_tot + self.n_exp) // (2 * (self.nu + self.ny) + self.n_exp))
+
+    def need(self, w: int) -> str:
+        """What a window of ``w`` samples needs, for a message."""
+        total = 2 * w * (self.nu + self.ny) + self.n_exp * (w - 1)
+        have = f"{self.N_tot} samples in all" if self.n_exp > 1 else f"{self.N_tot} samples"
+        if self.n_exp > 1 and w > self.N_min:
+            have += f" (the shortest record {self.N_min})"
+        return (
+            f"a Hankel window of {w} samples needs {total} samples "
+            f"({2 * w * (self.nu + self.ny)} Hankel rows for {self.nu} input(s) and {self.ny} output(s)) "
+            f"but the records have {have}"
+        )
+
+
+def _min_window(n: int, ny: int) -> int:
+    """Shortest window for order ``n``: ``p_min + f_min`` (see :func:`_horizons`)."""
+    return 2 * math.ceil(n / ny) + 1
+
+
+def _auto_max_order(prep: Prepared, horizon: int | tuple[int, int] | None) -> tuple[int, str | None]:
+    """Largest default candidate order of ``order="auto"`` (at most :data:`DEFAULT_MAX_ORDER`)
+    that the records, and a given horizon, support; with a note when it is below the default.
+
+    Raises :class:`~sysid.errors.IdentificationError` when the records are too short for order 1.
+    """
+    ny = prep.ny
+    win = _Window(prep)
+    if horizon is not None:
+        p, f, _ = _parse_horizon(horizon)
+        n = min(DEFAULT_MAX_ORDER, p * ny, (f - 1) * ny)
+        why = f"the horizons p={p}, f={f} support no higher order"
+    else:
+        n = DEFAULT_MAX_ORDER
+        while n >= 1 and not win.fits(_min_window(n, ny)):
+            n -= 1
+        if n < 1:
+            raise IdentificationError(
+                f"the records are too short for subspace identification even of order 1: "
+                f"{win.need(_min_window(1, ny))}; give longer records"
+            )
+        why = f"the records ({win.N_tot} samples) support no higher order"
+    if n == DEFAULT_MAX_ORDER:
+        return n, None
+    return n, f"order auto: candidate orders 1..{n} only, not 1..{DEFAULT_MAX_ORDER}: {why}"
+
+
 def _horizons(prep: Prepared, n_max: int, horizon: int | tuple[int, int] | None) -> tuple[int, int | None, int | None]:
     """Window ``s`` and the horizons (``None`` where the ARX-AIC rule is to pick ``p``).
 
     Order ``n`` needs ``p ny >= n`` (the state is a function of the past) and ``(f - 1) ny >= n``
     (shift invariance of ``Gamma_f``), so the window is at least ``p_min + f_min``.
     """
-    nu, ny = prep.nu, prep.ny
+    ny = prep.ny
     p_min = math.ceil(n_max / ny)
     f_min = p_min + 1
-    n_exp, N_min, N_tot = len(prep.u), min(prep.lengths), sum(prep.lengths)
-
-    def fits(w: int) -> bool:
-        # at least two Hankel rows per column: n_exp (N - w + 1) >= 2 w (nu + ny)
-        return w <= N_min and N_tot - n_exp * (w - 1) >= 2 * w * (nu + ny)
+    win = _Window(prep)
 
     if horizon is None:
         s = 2 * max(f_min, 10)
-        while s > p_min + f_min and not fits(s):
+        while s > p_min + f_min and not win.fits(s):
             s -= 1
-        p = f = None
-    else:
-        if isinstance(horizon, tuple | list) and len(horizon) == 2:
-            p, f = (_lti.check_int("horizon p", horizon[0], 1), _lti.check_int("horizon f", horizon[1], 2))
-        else:
-            p = f = _lti.check_int("horizon", horizon, 2)
-        s = p + f
-        if f < f_min:
-            raise OptionError(
-                f"future horizon f={f} is too short for order {n_max} with {ny} outputs; use f >= {f_min}"
+        if not win.fits(s):
+            raise IdentificationError(
+                f"order {n_max} is too large for the data: {win.need(s)}; use a lower order or more data"
             )
-        if p < p_min:
-            raise OptionError(f"past horizon p={p} is too short for order {n_max} with {ny} outputs; use p >= {p_min}")
-    if not fits(s):
-        raise IdentificationError(
-            f"order {n_max} is too large for the data: the Hankel matrix needs a window of {s} samples and "
-            f"{2 * s * (nu + ny)} rows but the records have {N_tot} samples in all; use a lower order or more data"
-        )
+        return s, None, None
+    p, f, both = _parse_horizon(horizon)
+    s = p + f
+    if f < f_min:
+        raise OptionError(f"future horizon f={f} is too short for order {n_max} with {ny} outputs; use f >= {f_min}")
+    if p < p_min:
+        raise OptionError(f"past horizon p={p} is too short for order {n_max} with {ny} outputs; use p >= {p_min}")
+    if not win.fits(s):
+        # the horizon was given: it is what does not fit; say the largest that does
+        w = win.largest()
+        given = f"horizon {p}" if both else f"horizon p={p}, f={f}"
+        if w < p_min + f_min:
+            fix = f"even the shortest horizon for order {n_max} does not fit; use a lower order or more data"
+        elif both:
+            fix = f"use a horizon <= {w // 2}"
+        else:
+            fix = f"use horizons with p + f <= {w}"
+        raise IdentificationError(f"{given} is too long for the data: {win.need(s)}; {fix}")
     return s, p, f
 
 
@@ -660,12 +730,13 @@ def _run(
     nu, ny = prep.nu, prep.ny
     if val is not None:
         vus, vys = _lti.val_records(val, prep)  # checked before the work
+    note = None  # why the default candidates of order="auto" stop below DEFAULT_MAX_ORDER
     if fixed is not None:
         n_max = fixed
     elif cand is not None:
         n_max = cand[-1]
     else:
-        n_max = DEFAULT_MAX_ORDER
+        n_max, note = _auto_max_order(prep, horizon)
     s, p, f = _horizons(prep, n_max, horizon)
     # step 1: scale to unit RMS and factor the Hankel matrix
     su, sy = prep.u_rms, prep.y_rms
@@ -685,7 +756,7 @@ def _run(
         p = _arx_aic_lag(fac, p_min, p_hi, feedthrough)
         f = s - p
     if fixed is None and cand is None:
-        cand = list(range(1, min(DEFAULT_MAX_ORDER, (f - 1) * ny) + 1))
+        cand = list(range(1, n_max + 1))
     core = _Core(fac, p, f, weighting, feedthrough, (us, ys))
 
     def unscale(mats: tuple[Any, ...]) -> tuple[Any, ...]:
@@ -703,7 +774,9 @@ def _run(
             sim,
         )
 
-    info = {"horizon": [p, f], "window": s, "hankel_rows": J, "weighting": weighting}
+    info: dict[str, Any] = {"horizon": [p, f], "window": s, "hankel_rows": J, "weighting": weighting}
+    if note is not None:
+        info["note"] = note
     if fixed is not None:
         return prep, unscale(core.model(fixed, stable)), None, info
     cand = [n for n in cand if n <= (f - 1) * ny]
@@ -772,7 +845,8 @@ def select_order(
     ----------
     data : Experiment or sequence of Experiment
     orders : sequence of int, optional
-        Candidate orders (default ``1 .. min(10, (f-1) ny)``).
+        Candidate orders (default ``1 .. 10``, capped at what the records and the horizon
+        support; module docstring).
     weighting, horizon, feedthrough, stable, offset
         As for :func:`n4sid`.
     criterion : {"bic", "aic", "val", "gap"}

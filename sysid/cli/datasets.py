@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import shlex
 import tempfile
 from pathlib import Path
 
@@ -16,10 +17,11 @@ from sysid.io import dumps_json, read_json, write_dataset, write_json
 EXAMPLE = """examples:
   sysid datasets --check              # the files, and a fresh regeneration, against datasets/MANIFEST.json
   sysid datasets --force              # regenerate datasets/ in place (byte-identical when nothing changed)
-  sysid datasets --plants servo_cylinder --out /tmp/ds
+  sysid datasets --plants servo_cylinder --out /tmp/ds   # the folder is created if missing
 """
 
 MANIFEST = "MANIFEST.json"
+DEFAULT_OUT = "datasets"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -31,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXAMPLE,
         formatter_class=Formatter,
     )
-    p.add_argument("--out", default="datasets", help="folder (default datasets)")
+    p.add_argument("--out", default=DEFAULT_OUT, help="folder, created if missing (default datasets)")
     p.add_argument("--plants", metavar="A,B",
                    help="these plants (default: the seven of sysid run; 'all' for every registered plant)")
     p.add_argument("--check", action="store_true",
@@ -79,6 +81,27 @@ def generate(out: Path, names: list[str], *, overwrite: bool) -> dict[str, str]:
     return files
 
 
+def command(plants: str | None, out: str, force: bool) -> str:
+    """The command line that writes these datasets, as the manifest records it: the options in a
+    fixed order, defaults left out (the default invocation is exactly ``sysid datasets --force``,
+    what the shipped manifest says), paths as given, so the same arguments give the same bytes."""
+    parts = ["sysid", "datasets"]
+    if plants is not None:
+        parts += ["--plants", plants]
+    if str(Path(out)) != DEFAULT_OUT:
+        parts += ["--out", out]
+    if force:
+        parts.append("--force")
+    return " ".join(shlex.quote(a) for a in parts)
+
+
+def _plants_text(text: str | None, names: list[str]) -> str | None:
+    """``--plants`` as recorded: ``all``, or the names (spaces and empty items dropped)."""
+    if text is None:
+        return None
+    return "all" if text.strip() == "all" else ",".join(names)
+
+
 def run(args: argparse.Namespace) -> int:
     from sysid.pipeline import plants_from_option
 
@@ -87,10 +110,17 @@ def run(args: argparse.Namespace) -> int:
         for n in names:
             get_plant(n)  # unknown names fail here, before any work
     out = Path(args.out)
+    plants = _plants_text(args.plants, names)
+    if out.exists() and not out.is_dir():
+        raise OptionError(f"--out {args.out} is a file; give a folder (it is created if missing)")
     if args.check:
         man_path = out / MANIFEST
         if not man_path.is_file():
-            raise DataError(f"{man_path} does not exist; generate the datasets first (sysid datasets --force)")
+            # --force in the hint only when there are record files it would replace
+            force = out.is_dir() and any((out / f).exists() for f in _record_files(names))
+            raise DataError(
+                f"{man_path} does not exist; generate the datasets first ({command(plants, args.out, force)})"
+            )
         files = _manifest_files(man_path)
         want = {k: v for k, v in files.items() if k in _record_files(names)}
         # the files on disk against the manifest, then a fresh regeneration against it
@@ -110,19 +140,31 @@ def run(args: argparse.Namespace) -> int:
             if not changed and not diff:
                 progress(f"all {len(got)} files match {man_path} and regenerate byte for byte")
         return 1 if (diff or changed) else 0
-    if not out.is_dir():
-        raise OptionError(f"folder {out} does not exist; create it or pass --out")
     man_path = out / MANIFEST
     mine = _record_files(names)
-    # the manifest and every file this would write, checked before the first is written (no
-    # partial output)
-    check_output(man_path, args.force, *(out / f for f in sorted(mine)))
+    if out.is_dir():
+        # the manifest and every file this would write, checked before the first is written (no
+        # partial output)
+        check_output(man_path, args.force, *(out / f for f in sorted(mine)))
+    else:
+        # a new folder, as sysid run --out makes one; a file on the way there is refused first
+        parent = out.parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise OptionError(f"--out {args.out}: {parent} is a file, not a folder; give another --out")
+        try:
+            out.mkdir(parents=True)
+        except OSError as exc:
+            raise OptionError(
+                f"--out {args.out}: cannot create the folder ({exc.strerror}); give another --out"
+            ) from None
     files = generate(out, names, overwrite=args.force)
     old = _manifest_files(man_path) if man_path.exists() else {}
     keep = {k: v for k, v in old.items() if k not in mine}
     manifest = {
         "format": "sysid-manifest/1",
-        "command": "sysid datasets --force",
+        "command": command(plants, args.out, args.force),
         "files": dict(sorted({**keep, **files}.items())),
     }
     write_json(man_path, manifest, overwrite=True)

@@ -50,18 +50,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--na", help="ARX A orders: N, or a matrix 'a,b;c,d' (ny x ny)")
     p.add_argument("--nb", help="ARX B orders: N, or a matrix (ny x nu)")
     p.add_argument("--nk", help="ARX delays: N, or a matrix (ny x nu)")
-    p.add_argument("--arx-method", choices=("ls", "iv", "iv4"), default="ls", help="ARX estimator (default ls)")
+    p.add_argument("--arx-method", choices=("ls", "iv", "iv4"), help="ARX estimator (--method arx; default ls)")
     p.add_argument("--criterion", choices=CRITERIA, default=None, help="order-selection rule (default bic)")
-    p.add_argument("--horizon", metavar="P[,F]", help="subspace past (and future) horizon")
+    p.add_argument(
+        "--horizon", metavar="P[,F]", help="subspace past (and future) horizon (n4sid, moesp, cva; pem's start)"
+    )
     p.add_argument("--weighting", choices=("moesp", "cva", "n4sid"), help="subspace weighting for --method pem's start")
-    p.add_argument("--focus", choices=("simulation", "prediction"), default="simulation", help="pem criterion")
+    p.add_argument(
+        "--focus", choices=("simulation", "prediction"), help="pem criterion (--method pem; default simulation)"
+    )
     p.add_argument(
         "--offset", choices=("mean", "none", "linear"), default="mean", help="operating point (default mean)"
     )
-    p.add_argument("--feedthrough", action="store_true", help="estimate a direct feedthrough D")
-    p.add_argument("--stable", action="store_true", help="enforce a stable subspace model")
+    p.add_argument(
+        "--feedthrough", action="store_true", help="estimate a direct feedthrough D (not arx: there give --nk 0)"
+    )
+    p.add_argument(
+        "--stable", action="store_true", help="enforce a stable subspace model (n4sid, moesp, cva; pem's start is)"
+    )
     p.add_argument("--val", metavar="VALDATA", help="validation data (read with the same --inputs/--outputs/--dt)")
-    p.add_argument("--val-samples", metavar="START:STOP", help="rows of VALDATA to use (default all)")
+    p.add_argument("--val-samples", metavar="START:STOP", help="rows of VALDATA to use (with --val; default all)")
     p.add_argument("--json", action="store_true", help="print the result summary as JSON on stdout")
     add_output_args(p, what="output model file (JSON)")
     p.set_defaults(func=run)
@@ -134,13 +142,42 @@ def summary(model: Any, path: str, extra: dict[str, Any] | None = None) -> dict[
     return d
 
 
+def _check_applicable(args: argparse.Namespace, order: int | str) -> None:
+    """Refuse an option the user gave that the chosen method would ignore (argparse defaults of
+    ``None``/``False`` are "not given")."""
+    m = args.method
+    if args.val_samples is not None and args.val is None:
+        raise OptionError("--val-samples selects rows of the validation data; give --val VALDATA too, or leave it out")
+    if args.arx_method is not None and m != "arx":
+        raise OptionError(f"--arx-method applies to --method arx only; leave it out with --method {m}")
+    if args.focus is not None and m != "pem":
+        raise OptionError(f"--focus applies to --method pem only; leave it out with --method {m}")
+    if args.weighting is not None and m != "pem":
+        fix = "leave it out with --method arx" if m == "arx" else f"--method {m} is itself the weighting, leave it out"
+        raise OptionError(f"--weighting applies to --method pem only (the weighting of its subspace start); {fix}")
+    if m == "arx":
+        subspace = "the subspace methods (n4sid, moesp, cva, pem)"
+        if args.horizon is not None:
+            raise OptionError(f"--horizon applies to {subspace}; leave it out with --method arx")
+        if args.stable:
+            raise OptionError("--stable applies to n4sid, moesp and cva; leave it out with --method arx")
+        if args.feedthrough:
+            raise OptionError(f"--feedthrough applies to {subspace}; for --method arx give --nk 0 instead")
+        if args.criterion is not None and any(v is not None for v in (args.na, args.nb, args.nk)):
+            raise OptionError(
+                "--criterion picks the ARX orders of the structure search; leave it out with --na/--nb/--nk given"
+            )
+    elif args.criterion is not None and order != "auto":
+        raise OptionError(f"--criterion picks the order of --order auto; leave it out with --order {order}")
+
+
 def run(args: argparse.Namespace) -> int:
     from sysid import arx as arx_mod
     from sysid import pem as pem_mod
     from sysid import subspace
     from sysid.models import save_model
 
-    check_output(args.output, args.force)
+    check_output(args.output, args.force, args=args)
     order = _order(args.order)
     na, nb, nk = parse_orders(args.na, "--na"), parse_orders(args.nb, "--nb"), parse_orders(args.nk, "--nk")
     horizon = _horizon(args.horizon)
@@ -155,6 +192,7 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(f"--criterion {crit} applies to --method arx; use bic, aic, val or gap")
     if crit in ("val", "val_loss") and args.val is None:
         raise OptionError(f"--criterion {crit} needs validation data (--val)")
+    _check_applicable(args, order)
     exp = load_data(args)
     val = None
     if args.val is not None:
@@ -180,7 +218,9 @@ def run(args: argparse.Namespace) -> int:
                 }
             elif na is None or nb is None:
                 raise OptionError("give both --na and --nb (and optionally --nk), or none of them for a search")
-            res = arx_mod.arx(exp, na, nb, 1 if nk is None else nk, method=args.arx_method, offset=args.offset, val=val)
+            res = arx_mod.arx(
+                exp, na, nb, 1 if nk is None else nk, method=args.arx_method or "ls", offset=args.offset, val=val
+            )
             model = res.model
             extra["arx"] = {"loss": res.loss, "aic": res.aic, "bic": res.bic, "fpe": res.fpe}
         else:
@@ -197,9 +237,12 @@ def run(args: argparse.Namespace) -> int:
                 stable=args.stable or args.method == "pem",
                 offset=args.offset,
             )
+            if "note" in model.provenance["subspace"]:
+                progress(f"note: {model.provenance['subspace']['note']}")  # the order search was capped
             if args.method == "pem":
-                progress(f"pem: {args.focus}-error refinement of the order-{model.nx} model")
-                model = pem_mod.pem(exp, model, focus=args.focus, feedthrough=args.feedthrough, val=val)
+                focus = args.focus or "simulation"
+                progress(f"pem: {focus}-error refinement of the order-{model.nx} model")
+                model = pem_mod.pem(exp, model, focus=focus, feedthrough=args.feedthrough, val=val)
     for msg in model.provenance.get("warnings", []):
         progress(f"warning: {msg}")
     save_model(model, args.output, overwrite=args.force)

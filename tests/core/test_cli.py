@@ -104,3 +104,43 @@ def test_every_subcommand_has_help_with_an_example():
     for name, p in sub.choices.items():
         text = p.format_help()
         assert "example" in text and f"sysid {name}" in text, name
+
+
+def test_datasets_out_is_a_folder_created_if_missing_and_the_manifest_records_the_command(capsys, tmp_path):
+    from sysid.cli.datasets import MANIFEST, command
+
+    # the default invocation records what the shipped manifest says (tests/plants/test_shipped_datasets.py)
+    assert command(None, "datasets", True) == command(None, "./datasets", True) == "sysid datasets --force"
+    out = tmp_path / "new" / "ds"
+    argv = ["datasets", "--plants", "swashplate_pump", "--out", str(out)]
+    code, _, err = run(capsys, argv)
+    assert code == 0, err
+    first = (out / MANIFEST).read_bytes()
+    assert json.loads(first)["command"] == f"sysid datasets --plants swashplate_pump --out {out}"
+    assert len(list(out.glob("swashplate_pump_*.csv"))) == 3
+    # the same arguments give the same bytes; --force is recorded when given
+    code, _, err = run(capsys, [*argv, "--force"])
+    assert code == 0, err
+    assert json.loads((out / MANIFEST).read_text())["command"].endswith(f"--out {out} --force")
+    code, _, err = run(capsys, argv)  # existing files: refused without --force, nothing changed
+    assert code == 2 and "--force" in err and err.count("error:") == 1
+    assert run(capsys, ["datasets", "--check", "--plants", "swashplate_pump", "--out", str(out)])[0] == 0
+
+
+def test_datasets_bad_out(capsys, tmp_path):
+    (tmp_path / "a_file").write_text("x")
+    cases = [
+        (["--out", "{d}/a_file"], "--out {d}/a_file is a file; give a folder"),
+        (["--out", "{d}/a_file/sub"], "is a file, not a folder"),
+        (["--check", "--out", "{d}/a_file"], "--out {d}/a_file is a file; give a folder"),
+        # the --check hint repeats --out and --plants; no --force when there is nothing to replace
+        (["--check", "--out", "{d}/missing"],
+         "generate the datasets first (sysid datasets --plants swashplate_pump --out {d}/missing)"),
+    ]
+    for argv, match in cases:
+        argv = ["datasets", "--plants", "swashplate_pump", *(a.format(d=tmp_path) for a in argv)]
+        code, out, err = run(capsys, argv)
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and lines[0].startswith("error: ") and out == "", err
+        assert match.format(d=tmp_path) in lines[0], lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"] and (tmp_path / "a_file").read_text() == "x"

@@ -211,7 +211,8 @@ def test_a_model_saved_beside_its_plain_csv_leaves_the_csv_readable(capsys, tmp_
     code, _, _ = run(capsys, ["identify", str(data), "--inputs", "u", "--outputs", "y", "--method", "arx", "-o",
                               str(tmp_path / "train.json")])  # fmt: skip
     assert code == 0
-    code, out, err = run(capsys, ["compare", str(tmp_path / "train.json"), str(data), "--inputs", "u", "--outputs", "y"])
+    code, _, err = run(capsys, ["compare", str(tmp_path / "train.json"), str(data), "--inputs", "u",
+                                "--outputs", "y"])  # fmt: skip
     assert code == 0, err
 
 

@@ -237,3 +237,115 @@ def test_help_has_examples(capsys):
         with pytest.raises(SystemExit):
             main([cmd, "--help"])
         assert "example" in capsys.readouterr().out
+
+
+def _one_error(rc, out, err, out_file):
+    errors = [line for line in err.splitlines() if line.startswith("error:")]
+    assert rc == 2 and len(errors) == 1 and out == "" and "Traceback" not in err, err
+    assert not out_file.exists()
+    return errors[0]
+
+
+def test_auto_order_is_capped_on_a_short_record(files, capsys):
+    # 30 samples cannot hold order 10's window: --order auto (the default) searches the orders the
+    # record supports and says so, instead of refusing an order the user never gave
+    tmp, est, _ = files
+    model = tmp / "short.json"
+    base = ["identify", est, "--inputs", "u", "--outputs", "y", "--samples", "0:30"]
+    rc, out, err = _run(capsys, [*base, "--json", "-o", model])
+    assert rc == 0, err
+    sel = json.loads(out)["order_selection"]
+    assert sel["orders"] == list(range(1, len(sel["orders"]) + 1)) and 1 <= len(sel["orders"]) < 10
+    note = load_model(model).provenance["subspace"]["note"]
+    assert f"1..{len(sel['orders'])}" in note and "not 1..10" in note and f"note: {note}" in err
+    # the largest order kept fits, the next one does not
+    from sysid import subspace
+    from sysid.errors import IdentificationError
+    from sysid.io import load_experiment
+
+    exp = load_experiment(est, inputs="u", outputs="y", samples=slice(0, 30))
+    n = len(sel["orders"])
+    assert subspace.n4sid(exp, n).nx == n
+    with pytest.raises(IdentificationError, match=f"order {n + 1} is too large"):
+        subspace.n4sid(exp, n + 1)
+    # explicit orders and candidate lists too large stay errors
+    with pytest.raises(IdentificationError, match="order 10 is too large"):
+        subspace.n4sid(exp, orders=range(1, 11))
+    bad = model.with_name("x.json")
+    line = _one_error(*_run(capsys, [*base, "--order", "10", "-o", bad]), bad)
+    assert "order 10 is too large" in line
+    # without a user horizon a long record keeps the default 1..10, and no note
+    m = subspace.n4sid(load_experiment(est, inputs="u", outputs="y"))
+    assert list(m.provenance["order_selection"]["orders"]) == list(range(1, 11))
+    assert "note" not in m.provenance["subspace"]
+    # a given horizon caps the default candidates at what it supports ((f - 1) ny, p ny)
+    m = subspace.n4sid(load_experiment(est, inputs="u", outputs="y"), horizon=3)
+    assert list(m.provenance["order_selection"]["orders"]) == [1, 2]
+    assert "horizons p=3, f=3" in m.provenance["subspace"]["note"]
+    # too short even for order 1: says so
+    line = _one_error(*_run(capsys, ["identify", est, "--inputs", "u", "--outputs", "y", "--samples", "0:5",
+                                     "-o", model.with_name("y.json")]), model.with_name("y.json"))
+    assert "too short" in line and "order 1" in line and "order 10" not in line
+
+
+def test_a_too_long_horizon_is_blamed_with_the_largest_that_fits(files, capsys):
+    tmp, est, _ = files
+    out_file = tmp / "h.json"
+    base = ["identify", est, "--inputs", "u", "--outputs", "y", "-o", out_file]
+    for horizon, order in (("5000", []), ("5000", ["--order", "2"]), ("5000,10", [])):
+        line = _one_error(*_run(capsys, [*base, "--horizon", horizon, *order]), out_file)
+        assert "order" not in line.split(";")[-1] and "too large" not in line, line
+        given = "horizon 5000 " if "," not in horizon else "horizon p=5000, f=10 "
+        assert given in line and "too long for the data" in line, line
+    # the largest given: 1200 samples, 1 input and 1 output hold a window of (1200 + 1) // 5 = 240
+    line = _one_error(*_run(capsys, [*base, "--horizon", "5000"]), out_file)
+    assert line.endswith("use a horizon <= 120")
+    line = _one_error(*_run(capsys, [*base, "--horizon", "5000,10"]), out_file)
+    assert line.endswith("use horizons with p + f <= 240")
+    assert _one_error(*_run(capsys, [*base, "--horizon", "121", "--order", "2"]), out_file).endswith("<= 120")
+    rc, _, err = _run(capsys, [*base, "--horizon", "120", "--order", "2"])
+    assert rc == 0, err
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (["--val-samples", "0:100"], "--val-samples selects rows of the validation data; give --val"),
+        (["--arx-method", "iv"], "--arx-method applies to --method arx only; leave it out with --method n4sid"),
+        (["--method", "pem", "--arx-method", "ls"], "--arx-method applies to --method arx only"),
+        (["--method", "arx", "--horizon", "5"], "--horizon applies to the subspace methods"),
+        (["--focus", "prediction"], "--focus applies to --method pem only; leave it out with --method n4sid"),
+        (["--method", "cva", "--focus", "simulation"], "--focus applies to --method pem only"),
+        (["--method", "arx", "--focus", "prediction"], "--focus applies to --method pem only"),
+        (["--weighting", "cva"], "--weighting applies to --method pem only"),
+        (["--method", "moesp", "--weighting", "moesp"], "--method moesp is itself the weighting"),
+        (["--method", "arx", "--weighting", "cva"], "--weighting applies to --method pem only"),
+        (["--method", "arx", "--stable"], "--stable applies to n4sid, moesp and cva"),
+        (["--method", "arx", "--feedthrough"], "give --nk 0"),
+        (["--method", "arx", "--na", "2", "--nb", "2", "--criterion", "aic"], "--criterion picks the ARX orders"),
+        (["--order", "2", "--criterion", "aic"], "--criterion picks the order of --order auto"),
+    ],
+)
+def test_options_the_method_ignores_are_refused(files, capsys, argv, match):
+    tmp, est, val = files
+    out_file = tmp / "ignored.json"
+    argv = ["identify", est, "--inputs", "u", "--outputs", "y", *argv, "-o", out_file]
+    assert match in _one_error(*_run(capsys, argv), out_file)
+    # and were not refused because of their defaults: the same method without them runs
+    # (checked for the ones whose defaults changed: --arx-method, --focus)
+    if argv[-3] in ("iv", "prediction") and "arx" not in argv:
+        assert _run(capsys, [a for a in argv if a not in ("--arx-method", "iv", "--focus", "prediction")])[0] == 0
+
+
+def test_options_given_where_they_apply_still_run(files, capsys):
+    tmp, est, val = files
+    cases = [
+        ["--method", "arx", "--na", "2", "--nb", "2", "--arx-method", "iv"],
+        ["--method", "pem", "--order", "2", "--focus", "prediction", "--weighting", "cva", "--horizon", "8"],
+        ["--val", val, "--val-samples", "0:400", "--criterion", "val"],
+        ["--method", "arx", "--criterion", "aic"],
+    ]
+    for k, extra in enumerate(cases):
+        argv = ["identify", est, "--inputs", "u", "--outputs", "y", *extra, "-o", tmp / f"ok{k}.json"]
+        rc, _, err = _run(capsys, argv)
+        assert rc == 0, (extra, err)
