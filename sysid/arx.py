@@ -219,7 +219,7 @@ def _solve_iv(
     except np.linalg.LinAlgError:
         raise IdentificationError(
             "the instrumental-variable equations are singular (instruments uncorrelated with the regressors); "
-            "use method='ls'"
+            "use method='ls' (--arx-method ls)"
         ) from None
     return theta, R[:, t] - R[:, S] @ theta, M
 
@@ -372,7 +372,8 @@ def _simulate_arx(A, B, us, ys):
         x = _lti.simulate(F, G, C, D, u)[0]
         if not np.all(np.isfinite(x)) or _lti.spectral_radius(F) >= 1.0:
             raise IdentificationError(
-                "instrumental variables need a stable first-stage ARX model, but it is unstable; use method='ls'"
+                "instrumental variables need a stable first-stage ARX model, but it is unstable; "
+                "use method='ls' (--arx-method ls)"
             )
         out.append(x)
     return out
@@ -552,7 +553,7 @@ def arx(
     nb_m = _order_matrix("nb", nb, (ny, nu))
     nk_m = _order_matrix("nk", nk, (ny, nu))
     if method != "ls" and not nb_m.any():
-        raise OptionError("instrumental variables need input terms (nb > 0); use method='ls'")
+        raise OptionError("instrumental variables need input terms (nb > 0); use method='ls' (--arx-method ls)")
     # nb input coefficients per channel need an input persistently exciting of order nb (Ljung
     # 1999, sec. 13.4): otherwise the B polynomials are not determined by the data
     _lti.check_excitation_order(prep.u, int(nb_m.max()), f"nb={int(nb_m.max())}")
