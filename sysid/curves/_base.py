@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from sysid.errors import DataError, FileFormatError, OptionError
 
-__all__ = ["CurveModel", "model_from_dict", "register_model", "as_abscissa"]
+__all__ = ["CurveModel", "model_from_dict", "register_model", "as_abscissa", "check_units", "check_flag"]
 
 #: name -> builder from a model dict (filled by the model modules through :func:`register_model`)
 _REGISTRY: dict[str, Callable[[Mapping[str, Any]], CurveModel]] = {}
@@ -28,8 +28,26 @@ def register_model(name: str, builder: Callable[[Mapping[str, Any]], CurveModel]
     _REGISTRY[name] = builder
 
 
+def check_units(units: Any, what: str = "units") -> tuple[str, str]:
+    """``(x unit, y unit)``: a pair of strings (a bare string such as ``"Pa"`` is refused)."""
+    if isinstance(units, str) or not isinstance(units, tuple | list) or len(units) != 2 or not all(
+        isinstance(u, str) for u in units
+    ):
+        raise OptionError(f"{what} must be a pair of strings (x unit, y unit), e.g. ('Pa', 'm^3/s'); got {units!r}")
+    return (units[0], units[1])
+
+
+def check_flag(name: str, value: Any) -> bool:
+    """A True/False option (a string such as ``"no"`` is refused, not taken as true)."""
+    if not isinstance(value, bool | np.bool_):
+        raise OptionError(f"{name}={value!r} must be True or False")
+    return bool(value)
+
+
 def as_abscissa(x: ArrayLike, what: str = "x") -> NDArray[np.float64]:
-    """``x`` as a float array (any shape), refusing non-numeric or non-finite values."""
+    """``x`` as a float array (any shape), refusing non-numeric, complex or non-finite values."""
+    if np.iscomplexobj(x):
+        raise DataError(f"{what} is complex; pass real values")
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError):
@@ -48,12 +66,7 @@ def check_params(model: CurveModel) -> None:
         if not math.isfinite(float(value)):
             raise OptionError(f"{model.name} parameter {name}={value!r} is not finite")
         object.__setattr__(model, name, float(value))
-    units = tuple(model.units)
-    if len(units) != 2 or not all(isinstance(u, str) for u in units):
-        raise OptionError(
-            f"{model.name}: units must be a pair of strings (x unit, y unit), got {model.units!r}"
-        )
-    object.__setattr__(model, "units", units)
+    object.__setattr__(model, "units", check_units(model.units, f"{model.name}: units"))
 
 
 class CurveModel:

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from sysid.curves._base import as_abscissa
+from sysid.curves._base import as_abscissa, check_flag, check_units
 from sysid.curves.leakage import LEAKAGE_UNITS, LaminarLeakage, OrificeLeakage, PolynomialLeakage, poly_powers
 from sysid.curves.result import CurveFit, bootstrap_summary, build_fit, covariance_from_jacobian
 from sysid.errors import DimensionError, IdentificationError, OptionError, SolverError
@@ -263,6 +263,19 @@ def fit_leakage(
     SolverError
         cvxpy reports an infeasible, unbounded or inaccurate problem.
     """
+    odd, zero_at_zero, monotone = (check_flag(n, v) for n, v in
+                                   (("odd", odd), ("zero_at_zero", zero_at_zero), ("monotone", monotone)))  # fmt: skip
+    units = check_units(units)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise OptionError(f"seed={seed!r} must be an integer >= 0")
+    if bounds is not None and (not isinstance(bounds, Mapping) or not all(
+        isinstance(b, tuple | list) and len(b) == 2 for b in bounds.values()
+    )):
+        raise OptionError(
+            f"bounds must map coefficient names to (lo, hi) pairs, e.g. {{'q1': (0, None)}}; got {bounds!r}"
+        )
+    if model not in ("poly", "laminar", "orifice"):
+        raise OptionError(f"unknown leakage model {model!r}; use poly, laminar or orifice")
     if model != "poly" and (degree != 3 or not odd or not zero_at_zero):
         raise OptionError(f"degree/odd/zero_at_zero apply to the polynomial law only, not to {model!r}")
     if ci not in ("jacobian", "bootstrap"):

@@ -27,7 +27,7 @@ import numpy as np
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
-from sysid.curves._base import as_abscissa
+from sysid.curves._base import as_abscissa, check_units
 from sysid.curves.friction import (
     FRICTION_UNITS,
     AsymmetricCoulombViscous,
@@ -393,6 +393,7 @@ def fit_friction(
     """
     if model not in _FAMILIES:
         raise OptionError(f"unknown friction model {model!r}; use one of {', '.join(_FAMILIES)}")
+    units = check_units(units)
     if loss not in _LOSSES:
         raise OptionError(f"unknown loss {loss!r}; use one of {', '.join(_LOSSES)}")
     if ci not in ("jacobian", "bootstrap"):
@@ -486,7 +487,7 @@ def fit_friction(
     params = dict(zip(fam.names, map(float, theta), strict=True))
     method = "nls" if loss == "linear" else f"nls/{loss}"
     return build_fit(
-        fam.cls(*theta, units=tuple(units)),
+        fam.cls(*theta, units=check_units(units)),
         params,
         free,
         cov,

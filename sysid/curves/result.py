@@ -23,9 +23,9 @@ import numpy as np
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
-from sysid.curves._base import CurveModel
+from sysid.curves._base import CurveModel, as_abscissa
 from sysid.data import _freeze
-from sysid.errors import IdentifiabilityWarning
+from sysid.errors import IdentifiabilityWarning, OptionError
 
 __all__ = ["CurveFit", "information_criteria", "t_intervals", "covariance_from_jacobian"]
 
@@ -108,7 +108,9 @@ class CurveFit:
         the curve with respect to the free parameters (central differences, steps ``1e-6`` of each
         parameter's magnitude); Seber & Wild, *Nonlinear Regression*, 1989, sec. 5.1, eq. 5.6.
         """
-        x = np.asarray(x, dtype=float)
+        if isinstance(level, bool) or not isinstance(level, int | float) or not 0.0 < level < 1.0:
+            raise OptionError(f"level={level!r} must be a confidence level in (0, 1), e.g. 0.95")
+        x = as_abscissa(x)
         if not self.free or self.covariance.size == 0:
             return np.zeros_like(x)
         J = np.empty((x.size, len(self.free)))

@@ -13,7 +13,7 @@ from sysid.curves import (
     fit_leakage,
     select_model,
 )
-from sysid.errors import DimensionError, IdentificationError, OptionError, SolverError
+from sysid.errors import DataError, DimensionError, IdentificationError, OptionError, SolverError
 
 P_GRID = np.linspace(-9.8e6, 9.8e6, 2001)
 
@@ -160,6 +160,14 @@ P10 = np.linspace(-1e7, 1e7, 10)
         ((P10, P10), {"bounds": {"q2": (0, 1)}}, OptionError, "not a coefficient"),
         ((P10, P10), {"bounds": {"q1": (1, 0)}}, OptionError, "above upper"),
         ((P10, P10), {"n_grid": 1}, OptionError, "n_grid=1"),
+        # a bare string was split into two one-letter units ('P', 'a'); truthy strings switched options on
+        ((P10, P10), {"units": "Pa"}, OptionError, "pair of strings"),
+        ((P10, P10), {"odd": "no"}, OptionError, "odd='no' must be True or False"),
+        ((P10, P10), {"monotone": "yes"}, OptionError, "monotone='yes'"),
+        ((P10, P10), {"ci": "bootstrap", "seed": -1}, OptionError, "seed=-1"),
+        ((P10, P10), {"bounds": {"q1": 0.0}}, OptionError, r"\(lo, hi\) pairs"),
+        ((P10, P10), {"model": "turbulent", "degree": 5}, OptionError, "unknown leakage model"),
+        ((P10 + 0j, P10), {}, DataError, "pressure is complex"),
     ],
 )
 def test_bad_input(args, kwargs, exc, match):
@@ -177,3 +185,13 @@ def test_selection_bad_input(leakage_points):
         select_model(p, q, {"a": lambda x, y: fit_leakage(x, y)}, criterion="cv", folds=1)
     with pytest.raises(IdentificationError, match="fewer folds"):
         select_model(p[:5], q[:5], {"a": lambda x, y: fit_leakage(x, y)}, criterion="cv", folds=2)
+
+
+def test_confidence_band_refuses_a_level_outside_0_1(leakage_points):
+    p, q = leakage_points(seed=0)
+    fit = fit_leakage(p, q)
+    for level in (2.0, 0.0, True):
+        with pytest.raises(OptionError, match="confidence level in"):
+            fit.confidence_band(p, level=level)
+    with pytest.raises(DataError, match="non-finite"):
+        fit.confidence_band([np.nan])
