@@ -16,7 +16,7 @@ import importlib
 import os
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from sysid._version import __version__
 from sysid.errors import SysIdError
@@ -68,15 +68,25 @@ def build_parser() -> Parser:
     return parser
 
 
-def _showwarning(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
-    print(f"warning: {message}", file=sys.stderr)
+def _warning_printer() -> Callable[..., None]:
+    """A ``warnings.showwarning`` that prints ``warning: MESSAGE`` once per distinct message (a
+    filter warning at every sample of a record would otherwise print hundreds of times)."""
+    seen: set[tuple[type, str]] = set()
+
+    def show(message, category, filename, lineno, file=None, line=None):  # noqa: ANN001
+        key = (category, str(message))
+        if key not in seen:
+            seen.add(key)
+            print(f"warning: {message}", file=sys.stderr)
+
+    return show
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status (0 ok, 1 a verdict failed, 2 bad input)."""
     parser = build_parser()
     old_show = warnings.showwarning
-    warnings.showwarning = _showwarning
+    warnings.showwarning = _warning_printer()
     try:
         try:
             args = parser.parse_args(None if argv is None else list(argv))

@@ -33,6 +33,7 @@ import pickle
 import shutil
 import time
 import traceback
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -116,10 +117,12 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     Raises
     ------
     OptionError
-        An unknown plant name.
+        An unknown or repeated plant name, a seed or jobs that is not an integer >= 0, a bad run name.
     OutputExistsError
         The run folder exists and ``force`` is not set.
     """
+    if isinstance(config.plants, str):
+        raise OptionError(f"plants={config.plants!r} must be a sequence of plant names, e.g. ({config.plants!r},)")
     names = list(config.plants)
     available = set(plant_names())
     unknown = [n for n in names if n not in available]
@@ -127,12 +130,19 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
         raise OptionError(f"unknown plant(s) {unknown}; available: {', '.join(sorted(available))}")
     if not names:
         raise OptionError("no plants to run; give --plants NAME[,NAME...]")
-    name = config.name or _default_name()
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise OptionError(f"plant(s) {twice} named more than once; give each once")
+    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or config.seed < 0:
+        raise OptionError(f"seed={config.seed!r} must be an integer >= 0")
+    jobs = _jobs(config.jobs, len(names))  # checked before the run folder is made
+    name = _default_name() if config.name is None else config.name
     if not name or "/" in name or name.startswith("."):
         raise OptionError(f"run name {name!r} must be a plain folder name")
     out = Path(config.out)
-    if out.exists() and not out.is_dir():
-        raise OptionError(f"--out {out} is a file, not a folder; give a folder for the runs")
+    blocking = next((q for q in (out, *out.parents) if q.exists() and not q.is_dir()), None)
+    if blocking is not None:
+        raise OptionError(f"--out {out}: {blocking} is a file, not a folder; give a folder for the runs")
     folder = out / name
     if folder.exists():
         if not config.force:
@@ -142,7 +152,6 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
         shutil.rmtree(folder)  # --force replaces the whole run: no stale record or plant folders survive
     folder.mkdir(parents=True)
     t_start = time.perf_counter()
-    jobs = _jobs(config.jobs, len(names))
     tasks = [(pname, folder / pname, config.quick, config.seed) for pname in names]
     if jobs > 1:
         # plants are independent: one process each, two at a time on a 2-core machine (spawned, so
@@ -245,7 +254,13 @@ def _run_plant(task: tuple[str, Path, bool, int], progress: Callable[[str], None
         say(f"[{pname}] {section} ...")
         t0 = time.perf_counter()
         try:
-            ctx.report[section] = step(ctx)
+            # warnings a step does not report itself go to the run log once each, not to a worker's
+            # stderr (where they would print with a source path, out of order with the progress)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                ctx.report[section] = step(ctx)
+            for msg in dict.fromkeys(f"{w.category.__name__}: {w.message}" for w in caught):
+                ctx.note("WARN", f"{section}: {msg}")
             done.add(section)
         except Exception as exc:  # a failed step is reported; the other steps and plants go on
             msg = f"{type(exc).__name__}: {exc}"
@@ -265,8 +280,8 @@ def _run_plant(task: tuple[str, Path, bool, int], progress: Callable[[str], None
 
 def _jobs(jobs: int, n_plants: int) -> int:
     """Worker processes: ``jobs`` if given (>= 1), else as many as cores, at most 2 and one per plant."""
-    if jobs < 0:
-        raise OptionError(f"jobs={jobs} must be >= 0 (0: automatic)")
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
+        raise OptionError(f"jobs={jobs!r} must be an integer >= 0 (0: automatic)")
     if jobs == 0:
         jobs = min(2, os.cpu_count() or 1)
     return max(1, min(jobs, n_plants))

@@ -105,10 +105,14 @@ def run_estimation(ctx: PlantRun) -> dict[str, Any]:
             "warnings": warn,
         }
         nees = report[name].get("nees", {})
-        report[name]["consistent"] = bool(nees.get("fraction_inside", 0.0) >= 0.9)
+        # one rule for every filter: the time-averaged test at its stated level (the KF's on NIS,
+        # these on NEES); the share of samples inside the per-sample band is reported beside it
+        report[name]["consistent"] = bool(nees.get("passed", False))
         ctx.note("INFO" if report[name]["consistent"] else "WARN",
-                 f"{name}: NEES inside its 95 % band on {100 * nees.get('fraction_inside', 0.0):.1f} % of samples, "
-                 f"worst state RMS error {float(np.max(rms_pct)):.2f} % of its range")
+                 f"{name}: mean NEES {nees.get('mean', float('nan')):.3g} for {nees.get('dof')} states, "
+                 f"{'inside' if report[name]['consistent'] else 'outside'} its {100 * nees.get('level', 0.95):.0f} % "
+                 f"band {nees.get('band')}; {100 * nees.get('fraction_inside', 0.0):.1f} % of samples inside the "
+                 f"per-sample band; worst state RMS error {float(np.max(rms_pct)):.2f} % of its range")
         if shown is None:
             shown = (name, res)
     if shown is not None:

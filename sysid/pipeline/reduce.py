@@ -63,18 +63,23 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     sy = plant.output_scale
     fast = sp.timescale.fast_rate if sp.timescale is not None else 0.0
     w_max = min(0.1 * fast if fast > 0 else np.inf, np.pi / rd.dt)
-    try:
-        bt = reduction.balanced_reduction(full, order, method="residualize", unstable="keep")
-    except SolverError:
-        # DC-matching needs an invertible A22 of the balanced realisation; plain truncation does not
-        bt = reduction.balanced_reduction(full, order, method="truncate", unstable="keep")
     grid = np.logspace(np.log10(w_max) - 3, np.log10(w_max) + 1, 400)
     full_s = _scaled(full, su, sy)
+    # balanced truncation of the scaled model, the one it is scored on: Hankel singular values
+    # depend on the input and output units, so balancing in physical units would weigh a pressure
+    # in Pa against a position in m; its HSVs and a-priori bound then refer to the scaled model too
+    try:
+        bt = reduction.balanced_reduction(full_s, order, method="residualize", unstable="keep")
+    except SolverError:
+        # DC-matching needs an invertible A22 of the balanced realisation; plain truncation does not
+        bt = reduction.balanced_reduction(full_s, order, method="truncate", unstable="keep")
+    bt_phys = _scaled(bt.sys, 1.0 / su, 1.0 / sy)  # back to physical units (for the Bode plot)
     cmps: dict[str, reduction.Comparison] = {}
 
     def row(key: str, red: reduction.Reduction, **extra: Any) -> dict[str, Any]:
         """A reduction's line of the report: its states, poles and comparison with the full model."""
-        cmps[key] = reduction.compare(full_s, _scaled(red.sys, su, sy), omega=grid)
+        red_s = red.sys if red is bt else _scaled(red.sys, su, sy)
+        cmps[key] = reduction.compare(full_s, red_s, omega=grid)
         return {"n_full": full.nstates, "n_reduced": red.order, "kept": list(red.kept), **extra,
                 "poles": _poles(red.sys), **_figures(cmps[key], w_max)}  # fmt: skip
 
@@ -111,7 +116,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     G = {
         "full": reduction.freqresp(full, w)[:, 0, 0],
         "reduced": reduction.freqresp(sp.sys, w)[:, 0, 0],
-        "bt": reduction.freqresp(bt.sys, w)[:, 0, 0],
+        "bt": reduction.freqresp(bt_phys, w)[:, 0, 0],
     }
     ident = ctx.models.get("n4sid")
     if ident is not None:

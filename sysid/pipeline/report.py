@@ -74,17 +74,18 @@ def _reduction_cell(r: dict[str, Any]) -> str:
 
 
 def _estimation_cell(e: dict[str, Any]) -> str:
-    """``KF NIS mean/dof`` of the identified model's filter and the share of samples whose NEES is
-    inside its 95 % band for the plant filters."""
+    """``KF NIS mean/dof`` of the identified model's filter and ``NEES mean/dof`` of the plant
+    filters, each marked ``ok`` or ``inconsistent`` by its time-averaged 95 % test, with the share
+    of samples inside the per-sample band for the plant filters."""
     parts = []
-    nis = e.get("kf", {}).get("nis")
-    if nis:
-        parts.append(f"KF NIS {_num(nis['mean'])}/{nis['dof']}")
-    for name in ("ekf", "ukf"):
-        nees = e.get(name, {}).get("nees")
-        if nees:
-            parts.append(f"{name.upper()} NEES {100 * nees['fraction_inside']:.0f} % in band")
-    return ", ".join(parts) or "-"
+    for name, key in (("kf", "nis"), ("ekf", "nees"), ("ukf", "nees")):
+        t = e.get(name, {}).get(key)
+        if not t:
+            continue
+        verdict = "ok" if t.get("passed") else "inconsistent"
+        extra = f", {100 * t['fraction_inside']:.0f} % of samples in band" if key == "nees" else ""
+        parts.append(f"{name.upper()} {key.upper()} {_num(t['mean'])}/{t['dof']} {verdict}{extra}")
+    return "; ".join(parts) or "-"
 
 
 def _closed_loop_cell(c: dict[str, Any]) -> str:
@@ -156,13 +157,46 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _figure(x: Any) -> str:
+    """A number for a table: 4 significant digits (a leakage residual of 2.9e-9 m^3/s is not 0.000)."""
+    if isinstance(x, bool) or x is None or not isinstance(x, int | float):
+        return _fmt(x)
+    return f"{x:.4g}"
+
+
 def _section_table(sec: dict[str, Any]) -> str:
+    """One row per item of a section: its scalar figures, and one level of named figures
+    (``closed_loop_fit[x]=99.1``); a section that did not run gives its reason instead."""
+    if isinstance(sec.get("reason"), str) and not any(isinstance(v, dict) for v in sec.values()):
+        return f"Not run: {sec['reason']}"
     rows = []
     for key, v in sec.items():
-        if isinstance(v, dict):
-            flat = {k: _fmt(x, 3) for k, x in v.items() if isinstance(x, int | float | bool | str) or x is None}
-            rows.append({"item": key, "figures": ", ".join(f"{k}={x}" for k, x in flat.items())})
+        if not isinstance(v, dict):
+            continue
+        parts = []
+        for k, x in v.items():
+            if isinstance(x, int | float | bool | str) or x is None:
+                parts.append(f"{k}={_figure(x)}")
+            elif isinstance(x, dict) and x and all(isinstance(y, int | float | str) and not isinstance(y, bool)
+                                                   for y in x.values()):  # fmt: skip
+                parts += [f"{k}[{n}]={_figure(y)}" for n, y in x.items()]
+        rows.append({"item": key, "figures": ", ".join(parts)})
     return _table(rows)
+
+
+#: what the summary table's columns mean (printed under it)
+LEGEND = """\
+Columns: **arx, n4sid, pem**: model order and the worst validation fit (MATLAB's fit %, simulation
+with the initial state estimated) over the plant's outputs and its two validation records
+(multisine, steps). **reduction**: the plant's default singular-perturbation split, states full ->
+reduced, the largest relative frequency-response error in the band (inputs and outputs in their
+typical scales) and the frequency up to which that error stays below 10 %. **estimation**: the
+mean NIS (identified model's Kalman filter, validation record) or NEES (EKF/UKF on the plant,
+against the true states) over its degrees of freedom, *ok* when the time-averaged statistic is
+inside its 95 % chi-square band. **closed loop**: controllers designed on the identified and the
+reduced model; *validated* when the model's closed loop predicts the nonlinear plant's with a fit
+of at least the threshold (90 %) on every controlled output and the plant loop stays stable (it
+scores the model, not the controller's performance)."""
 
 
 def markdown_report(report: dict[str, Any], timing: dict[str, Any] | None = None) -> str:
@@ -176,6 +210,8 @@ def markdown_report(report: dict[str, Any], timing: dict[str, Any] | None = None
         f"{len(report['plants'])} plants{wall}.",
         "",
         _table(summary_rows(report)),
+        "",
+        LEGEND,
         "",
     ]
     for name, p in report["plants"].items():

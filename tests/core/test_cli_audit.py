@@ -295,3 +295,13 @@ def test_plants_json_has_the_rig_settings_generate_help_points_to(capsys):
     assert code == 0
     rig = json.loads(out)["rig"]
     assert rig["dt"] == 1e-3 and rig["amplitude"] == {"i": 2e-3} and rig["clock"] == 5e-3
+
+
+def test_a_repeated_warning_prints_once(capsys):
+    from sysid.cli import _warning_printer
+
+    show = _warning_printer()
+    for _ in range(300):
+        show(UserWarning("matrix is ill-conditioned"), UserWarning, "f.py", 1)
+    show(UserWarning("another"), UserWarning, "f.py", 2)
+    assert capsys.readouterr().err.splitlines() == ["warning: matrix is ill-conditioned", "warning: another"]

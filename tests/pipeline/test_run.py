@@ -114,6 +114,7 @@ def test_existing_run_needs_force(quick_run, tmp_path):
         (["run", "--plants", "nope"], "unknown plant"),
         (["run", "--plants", ","], "no plants"),
         (["run", "--name", "../x"], "plain folder name"),
+        (["run", "--name", ""], "run name '' must be a plain folder name"),
     ],
 )
 def test_bad_options(capsys, tmp_path, argv, match):
@@ -126,3 +127,28 @@ def test_bad_options(capsys, tmp_path, argv, match):
 def test_unknown_plant_from_the_api():
     with pytest.raises(OptionError, match="unknown plant"):
         run_workbench(RunConfig(plants=("nope",)))
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"plants": "bicycle"}, "must be a sequence of plant names"),
+        ({"plants": ("bicycle", "bicycle")}, "named more than once"),
+        ({"seed": -1}, "seed=-1 must be an integer >= 0"),
+        ({"seed": "abc"}, "seed='abc' must be an integer"),
+        ({"jobs": -1}, "jobs=-1 must be an integer >= 0"),
+        ({"jobs": "2"}, "jobs='2' must be an integer"),
+    ],
+)
+def test_bad_run_options_from_the_api_leave_no_folder(tmp_path, kw, match):
+    cfg = {"plants": ("bicycle",), "quick": True, "out": tmp_path, "name": "x", **kw}
+    with pytest.raises(OptionError, match=match):
+        run_workbench(RunConfig(**cfg))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_out_below_a_file_is_one_line_error(capsys, tmp_path):
+    (tmp_path / "afile").write_text("x")
+    code = main(["run", "--plants", "bicycle", "--quick", "--out", str(tmp_path / "afile" / "sub")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "afile is a file, not a folder" in err[0]
