@@ -255,6 +255,8 @@ def sample_and_hold(A: ArrayLike, B: ArrayLike, dt: float) -> tuple[Array, Array
     n = A.shape[0]
     if A.shape != (n, n) or B.ndim != 2 or B.shape[0] != n:
         raise DimensionError(f"A has shape {A.shape} and B {B.shape}; they should be (n, n) and (n, m)")
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        raise DataError("A or B has non-finite entries; linearise the plant at a valid operating point")
     m = B.shape[1]
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
@@ -388,7 +390,11 @@ def plant_initial_state(plant: Plant, u: ArrayLike) -> Array:
     """A prior mean for a record that starts at rest: the plant's steady state (or trim) for the
     first input ``u`` (cyclic states at their guess), shape (nx,)."""
     _check_plant(plant)
-    return plant.operating_point(np.asarray(u, dtype=np.float64)).x.copy()
+    try:
+        ua = np.asarray(u, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(f"u={u!r} is not numeric; give the first input sample, shape ({plant.nu},)") from None
+    return plant.operating_point(ua).x.copy()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -514,6 +520,8 @@ def tune_process_noise(
         The mean NIS does not cross ``ny`` inside the bracket (the model's error is not of the
         kind a process noise can describe, or the bracket is too narrow).
     """
+    if not isinstance(data, Experiment):
+        raise DataError(f"data is a {type(data).__name__}; pass one sysid.data.Experiment (the tuning record)")
     if not isinstance(model, LinearGaussianModel):
         raise DataError(f"model is a {type(model).__name__}; pass an estimators.kalman.LinearGaussianModel")
     S = _covariance("shape", shape, model.nx)
@@ -521,7 +529,10 @@ def tune_process_noise(
         raise DataError("shape is zero; give the shape of the process noise (e.g. diag(state_scale**2))")
     if not (isinstance(skip, int | np.integer) and 0 <= skip < data.N):
         raise OptionError(f"skip={skip!r} must be an integer in [0, {data.N - 1}]")
-    lo, hi = (float(b) for b in bracket)
+    try:
+        lo, hi = (float(b) for b in bracket)
+    except (TypeError, ValueError):
+        raise OptionError(f"bracket={bracket!r} must be two numbers (lo, hi) with 0 < lo < hi") from None
     if not (0 < lo < hi and math.isfinite(hi)):
         raise OptionError(f"bracket={bracket!r} must be (lo, hi) with 0 < lo < hi")
     P0a = None if P0 is None else _covariance("P0", P0, model.nx)
@@ -577,10 +588,14 @@ class StateMap:
         xa = np.asarray(x, dtype=np.float64)
         if xa.ndim != 2 or xa.shape[1] != self.T.shape[1]:
             raise DimensionError(f"x has shape {xa.shape} but should be (N, {self.T.shape[1]})")
+        if not np.all(np.isfinite(xa)):
+            raise DataError("x has non-finite entries")
         z = xa @ self.T.T + self.c
         if P is None:
             return z, None
         Pa = np.asarray(P, dtype=np.float64)
+        if not np.all(np.isfinite(Pa)):
+            raise DataError("P has non-finite entries")
         if Pa.shape != (xa.shape[0], self.T.shape[1], self.T.shape[1]):
             raise DimensionError(
                 f"P has shape {Pa.shape} but should be ({xa.shape[0]}, {self.T.shape[1]}, {self.T.shape[1]})"
@@ -617,10 +632,14 @@ def fit_state_map(x: ArrayLike, z: ArrayLike, *, names: Sequence[str] | None = N
     Raises
     ------
     DimensionError
-        Shapes that disagree, or fewer samples than ``n + 1`` after ``skip``.
+        Shapes that disagree, or fewer samples than ``n + 2`` after ``skip`` (``n + 1``
+        coefficients per target and one degree of freedom for the residual covariance).
     """
-    xa = np.asarray(x, dtype=np.float64)
-    za = np.asarray(z, dtype=np.float64)
+    try:
+        xa = np.asarray(x, dtype=np.float64)
+        za = np.asarray(z, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError("x and z must be numeric arrays of shapes (N, n) and (N, m)") from None
     if xa.ndim != 2 or za.ndim != 2 or xa.shape[0] != za.shape[0]:
         raise DimensionError(f"x has shape {xa.shape} and z {za.shape}; they should be (N, n) and (N, m)")
     if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(za))):
@@ -631,9 +650,13 @@ def fit_state_map(x: ArrayLike, z: ArrayLike, *, names: Sequence[str] | None = N
         raise OptionError(f"skip={skip!r} must be a non-negative integer")
     if N - skip < n + 2:
         raise DimensionError(f"{N - skip} samples after skip={skip} cannot fit a map from {n} states; give more")
+    if isinstance(names, str):
+        raise OptionError(f"names={names!r} must be a sequence of names, one per target, not a string")
     nm = tuple(f"z{i + 1}" for i in range(m)) if names is None else tuple(str(s) for s in names)
     if len(nm) != m:
         raise DimensionError(f"{len(nm)} names for {m} targets")
+    if len(set(nm)) != len(nm):
+        raise OptionError(f"names {list(nm)} repeat a name; give each target its own")
     X1 = np.column_stack([xa[skip:], np.ones(N - skip)])
     coef, *_ = np.linalg.lstsq(X1, za[skip:], rcond=None)
     T, c = coef[:-1].T.copy(), coef[-1].copy()

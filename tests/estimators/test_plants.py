@@ -679,3 +679,27 @@ def test_a_diverging_ukf_is_a_solver_error(servo_record):
         warnings.simplefilter("ignore")
         with pytest.raises(SolverError, match=r"the UKF failed at sample \d+"):
             unscented_kalman_filter(exp, nm, x0=x0, P0=P0)
+
+
+def test_plant_filter_helpers_refuse_bad_input(servo_record):
+    p, exp, _ = servo_record
+    with pytest.raises(DataError, match="non-finite"):
+        sample_and_hold([[np.nan]], [[1.0]], 1.0)
+    with pytest.raises(DataError, match="not numeric"):
+        plant_initial_state(p, ["a"])
+    lin = plant_linear_model(p, exp.dt, R=np.diag((exp.y.std(0) * 1e-2) ** 2))
+    with pytest.raises(DataError, match="pass one sysid.data.Experiment"):
+        tune_process_noise([exp], lin, np.eye(p.nx))
+    with pytest.raises(OptionError, match="two numbers"):
+        tune_process_noise(exp, lin, np.eye(p.nx), bracket=(1e-9, "x"))
+    rng = np.random.default_rng(0)
+    x, z = rng.standard_normal((50, 2)), rng.standard_normal((50, 2))
+    with pytest.raises(OptionError, match="not a string"):
+        fit_state_map(x, z, names="ab")
+    with pytest.raises(OptionError, match="repeat a name"):
+        fit_state_map(x, z, names=["a", "a"])
+    with pytest.raises(DataError, match="numeric"):
+        fit_state_map("a", "b")
+    m = fit_state_map(x, z)
+    with pytest.raises(DataError, match="x has non-finite"):
+        m.apply(np.full((3, 2), np.nan))
