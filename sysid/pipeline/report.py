@@ -150,11 +150,29 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
         inv = red.get("sp_invariant")
         if isinstance(inv, dict) and not inv.get("available", True):
             lines += [f"No invariant slow manifold for this split: {inv.get('reason', '')}", ""]
-    for section in ("curves", "estimation", "closed_loop"):
+    for section in ("curves", "estimation", "closed_loop", "study"):
         sec = p.get(section)
         if sec:
-            lines += [f"### {section.replace('_', ' ').capitalize()}", "", _section_table(sec), ""]
+            body = _curves_table(sec) if section == "curves" and sec.get("available") else _section_table(sec)
+            lines += [f"### {section.replace('_', ' ').capitalize()}", "", body, ""]
     return "\n".join(lines)
+
+
+def _curves_table(sec: dict[str, Any]) -> str:
+    """Friction and leakage fits: each parameter with its 95 % interval and the rig's true value."""
+    rows = []
+    for curve, fit in sec.items():
+        if not (isinstance(fit, dict) and isinstance(fit.get("params"), dict)):
+            continue
+        ci, true, cov = fit.get("ci95", {}), fit.get("true", {}), fit.get("ci_covers_truth", {})
+        for name, v in fit["params"].items():
+            if name not in ci:
+                continue  # a fixed parameter
+            lo, hi = ci[name]
+            rows.append({"curve": f"{curve} ({fit.get('model', '')})", "parameter": name, "estimate": _figure(v),
+                         "95 % interval": f"[{_figure(lo)}, {_figure(hi)}]",
+                         "true": _figure(true.get(name)), "inside": _fmt(cov.get(name))})  # fmt: skip
+    return _table(rows) if rows else _section_table(sec)
 
 
 def _figure(x: Any) -> str:
@@ -165,8 +183,8 @@ def _figure(x: Any) -> str:
 
 
 def _section_table(sec: dict[str, Any]) -> str:
-    """One row per item of a section: its scalar figures, and one level of named figures
-    (``closed_loop_fit[x]=99.1``); a section that did not run gives its reason instead."""
+    """One row per item of a section: its scalar figures, and the scalar figures one level down
+    (``closed_loop_fit[x]=99.1``, ``nees[mean]=5.8``); a section that did not run gives its reason."""
     if isinstance(sec.get("reason"), str) and not any(isinstance(v, dict) for v in sec.values()):
         return f"Not run: {sec['reason']}"
     rows = []
@@ -177,9 +195,8 @@ def _section_table(sec: dict[str, Any]) -> str:
         for k, x in v.items():
             if isinstance(x, int | float | bool | str) or x is None:
                 parts.append(f"{k}={_figure(x)}")
-            elif isinstance(x, dict) and x and all(isinstance(y, int | float | str) and not isinstance(y, bool)
-                                                   for y in x.values()):  # fmt: skip
-                parts += [f"{k}[{n}]={_figure(y)}" for n, y in x.items()]
+            elif isinstance(x, dict):
+                parts += [f"{k}[{n}]={_figure(y)}" for n, y in x.items() if isinstance(y, int | float | str)]
         rows.append({"item": key, "figures": ", ".join(parts)})
     return _table(rows)
 
