@@ -143,13 +143,17 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     blocking = next((q for q in (out, *out.parents) if q.exists() and not q.is_dir()), None)
     if blocking is not None:
         raise OptionError(f"--out {out}: {blocking} is a file, not a folder; give a folder for the runs")
-    folder = out / name
-    if folder.exists():
+    final = out / name
+    if final.exists():
         if not config.force:
-            raise OutputExistsError(f"{folder} exists; pass --force to replace it, or another --name")
-        if not (folder / "report.json").is_file() and any(folder.iterdir()):
-            raise OutputExistsError(f"{folder} is not an earlier run's folder (no report.json); choose another --name")
-        shutil.rmtree(folder)  # --force replaces the whole run: no stale record or plant folders survive
+            raise OutputExistsError(f"{final} exists; pass --force to replace it, or another --name")
+        if not final.is_dir() or (not (final / "report.json").is_file() and any(final.iterdir())):
+            raise OutputExistsError(f"{final} is not an earlier run's folder (no report.json); choose another --name")
+    # the run is written into a hidden staging folder and moved into place when it is complete:
+    # an interrupted or failing run leaves the previous one (and no half-written folder) behind
+    folder = out / f".{name}.partial"
+    if folder.exists():
+        shutil.rmtree(folder)  # an interrupted run's leftovers (the name is this run's own)
     folder.mkdir(parents=True)
     t_start = time.perf_counter()
     tasks = [(pname, folder / pname, config.quick, config.seed) for pname in names]
@@ -209,9 +213,23 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
         progress("writing the Rerun record ...")
         log = [line for ctx in runs for line in ctx.log]
         summaries = {ctx.name: plant_markdown(ctx.name, report["plants"][ctx.name]) for ctx in runs}
-        rrd = folder / "workbench.rrd"
-        write_record(rrd, name, runs, summaries, log, overwrite=True)
-    return RunResult(folder=folder, report=report, ok=not failures, record=rrd, failures=tuple(failures))
+        write_record(folder / "workbench.rrd", name, runs, summaries, log, overwrite=True)
+        rrd = final / "workbench.rrd"
+    _move_into_place(folder, final)
+    return RunResult(folder=final, report=report, ok=not failures, record=rrd, failures=tuple(failures))
+
+
+def _move_into_place(stage: Path, final: Path) -> None:
+    """Replace ``final`` (an earlier run, with ``--force``) by the completed ``stage`` folder; the
+    earlier run is removed only once the new one is in place."""
+    old = final.with_name(f".{final.name}.old")
+    if old.exists():
+        shutil.rmtree(old)
+    if final.exists():
+        final.rename(old)
+    stage.rename(final)
+    if old.exists():
+        shutil.rmtree(old)
 
 
 #: environment variables that set the BLAS and OpenMP thread counts

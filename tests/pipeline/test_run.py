@@ -152,3 +152,25 @@ def test_out_below_a_file_is_one_line_error(capsys, tmp_path):
     code = main(["run", "--plants", "bicycle", "--quick", "--out", str(tmp_path / "afile" / "sub")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "afile is a file, not a folder" in err[0]
+
+
+def test_a_run_that_stops_midway_leaves_the_previous_run_in_place(tmp_path, monkeypatch):
+    import sysid.pipeline as pl
+
+    cfg = RunConfig(plants=("bicycle",), quick=True, out=tmp_path, name="r", jobs=1, record=False)
+    run_workbench(cfg)
+    before = (tmp_path / "r" / "report.json").read_bytes()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pl, "markdown_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_workbench(RunConfig(plants=("bicycle",), quick=True, out=tmp_path, name="r", jobs=1, record=False,
+                                force=True, seed=3))  # fmt: skip
+    assert (tmp_path / "r" / "report.json").read_bytes() == before  # --force replaces only a finished run
+    monkeypatch.undo()
+    r = run_workbench(RunConfig(plants=("bicycle",), quick=True, out=tmp_path, name="r", jobs=1, record=False,
+                                force=True, seed=3))  # fmt: skip
+    assert r.folder == tmp_path / "r" and json.loads((r.folder / "report.json").read_text())["run"]["seed"] == 3
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # the interrupted run's staging folder is gone
