@@ -97,7 +97,10 @@ def sample_time(sys: control.StateSpace) -> float:
 
 def poles_closed(name: str, p: ArrayLike) -> NDArray[np.complex128]:
     """A 1-D array of finite poles closed under complex conjugation."""
-    arr = np.atleast_1d(np.asarray(p, dtype=np.complex128)).ravel()
+    try:
+        arr = np.atleast_1d(np.asarray(p, dtype=np.complex128)).ravel()
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be a non-empty list of finite poles") from None
     if arr.size == 0 or not np.all(np.isfinite(arr)):
         raise OptionError(f"{name} must be a non-empty list of finite poles")
     scale = max(1.0, float(np.max(np.abs(arr))))

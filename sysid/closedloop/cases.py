@@ -130,6 +130,27 @@ class LoopCase:
     input_weight: float = 1.0
     note: str = ""
 
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for n in ("plant", "input", "controlled"):
+            v = getattr(self, n)
+            if not isinstance(v, str) or not v:
+                raise OptionError(f"{n}={v!r} must be a non-empty name")
+        set_(self, "dt", chk.number("dt", self.dt, lo=0.0, lo_open=True))
+        chk.choice("design", self.design, ("pole", "lqg", "pid"))
+        set_(self, "amplitude", chk.number("amplitude", self.amplitude, lo=0.0, lo_open=True))
+        set_(self, "hold", chk.number("hold", self.hold, lo=0.0, lo_open=True))
+        if self.bandwidth is not None:
+            set_(self, "bandwidth", chk.number("bandwidth", self.bandwidth, lo=0.0, lo_open=True))
+        for n in ("rest", "operating_trim"):
+            m = getattr(self, n)
+            if not isinstance(m, Mapping) or not all(isinstance(k, str) for k in m):
+                raise OptionError(f"{n} must be a mapping state name -> value, got {m!r}")
+            set_(self, n, MappingProxyType({k: chk.number(f"{n}[{k!r}]", v) for k, v in m.items()}))
+        set_(self, "input_weight", chk.number("input_weight", self.input_weight, lo=0.0, lo_open=True))
+        if not isinstance(self.note, str):
+            raise OptionError(f"note must be a string, got {type(self.note).__name__}")
+
     @property
     def duration(self) -> float:
         """Four reference levels (rest, up, rest, down) of :attr:`hold` [s]."""
@@ -347,9 +368,7 @@ def start_state(plant: Plant, level: float, case: LoopCase | None = None) -> Arr
     controlled state (the vane angle) is simply set. Otherwise the plant's operating point.
     """
     case = loop_case(plant) if case is None else case
-    level = float(level)
-    if not math.isfinite(level):
-        raise OptionError(f"level={level!r} must be finite")
+    level = chk.number("level", level)
     op = operating_point(plant, case)
     name = case.controlled
     if name in plant.cyclic_states:
@@ -404,10 +423,30 @@ def validate_case(
     controller's ``r0``, the sensors are the rig's (or ideal), the verdict is
     :func:`sysid.closedloop.validate`'s.
     """
+    from sysid.closedloop.controllers import _sys_of
+    from sysid.closedloop.runner import _check_law
     from sysid.closedloop.scores import validate
 
-    case = loop_case(plant) if case is None else case
+    if not isinstance(plant, Plant):
+        raise OptionError(
+            f"plant must be a plants.base.Plant, got {type(plant).__name__} (plants.get_plant(name) gives one)"
+        )
+    case = loop_case(plant) if case is None else loop_case(case) if isinstance(case, str) else case
+    if not isinstance(case, LoopCase):
+        raise OptionError(f"case must be a LoopCase or a plant name, got {type(case).__name__}")
+    if case.plant != plant.name:
+        raise OptionError(f"the case is the {case.plant} loop, not a loop of {plant.name}")
     chk.choice("sensors", sensors, ("rig", "ideal"))
+    mdt = chk.sample_time(_sys_of(model)[0])
+    if mdt > 0 and not math.isclose(mdt, case.dt, rel_tol=1e-9):
+        raise OptionError(
+            f"the model is sampled at {mdt:g} s but the {case.plant} loop at {case.dt:g} s; give a model at the "
+            "loop's rate (or a case with dt equal to the model's)"
+        )
+    if law is not None:
+        _check_law(law)
+        if not math.isclose(float(law.dt), case.dt, rel_tol=1e-9):
+            raise OptionError(f"the law runs at {float(law.dt):g} s but the {case.plant} loop at {case.dt:g} s")
     law = design(case, model, plant) if law is None else law
     sens = dict(plant.rig_defaults.sensors) if sensors == "rig" and plant.rig_defaults is not None else None
     x0 = start_state(plant, float(law.r0[0]), case)

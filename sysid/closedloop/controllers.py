@@ -575,8 +575,9 @@ def _minimal(A: Array, B: Array, C: Array, K: Array | None, dt: float) -> tuple[
             "cannot move or the measured outputs cannot see; no controller of these channels stabilises it: drive or "
             "measure other channels"
         )
-    Bm = Bm.reshape(Am.shape[0], -1)
-    return Am, Bm[:, :nb], Cm.reshape(C.shape[0], -1), None if K is None else Bm[:, nb:]
+    nm = Am.shape[0] if Am.size else 0  # a channel that is pure feedthrough keeps no state
+    Am, Bm = Am.reshape(nm, nm), Bm.reshape(nm, Bn.shape[1])
+    return Am, Bm[:, :nb], Cm.reshape(C.shape[0], nm), None if K is None else Bm[:, nb:]
 
 
 def _siso(dm: DesignModel, what: str) -> None:

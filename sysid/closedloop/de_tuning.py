@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
@@ -40,7 +41,8 @@ from sysid.closedloop.controllers import Controller, Model, design_model
 from sysid.closedloop.pid import PIDGains, pid
 from sysid.closedloop.runner import LoopRun, simulate_plant
 from sysid.closedloop.scores import step_metrics
-from sysid.errors import OptionError
+from sysid.data import _freeze
+from sysid.errors import OptionError, SysIdError
 
 __all__ = [
     "FAILED",
@@ -69,6 +71,8 @@ def pressure_levels(plant: Plant, pressures: Sequence[float], *, theta: float) -
     if getattr(plant, "name", None) != "swashplate_pump":
         raise OptionError(f"pressure levels are the swashplate pump's; got {getattr(plant, 'name', plant)!r}")
     th = chk.number("theta", theta, lo=0.0, lo_open=True)
+    if isinstance(pressures, str) or not isinstance(pressures, Sequence | np.ndarray) or len(pressures) == 0:
+        raise OptionError(f"pressures={pressures!r} must be a non-empty sequence of pressures [Pa]")
     pp = plant.params
     q = plant.derived()["K_D"] * pp.omega_p * math.tan(th)  # type: ignore[attr-defined]
     lo, hi = plant.inputs[plant.index("input", "A_o")].limits
@@ -183,6 +187,10 @@ class DETuning:
     bounds: tuple[tuple[float, float], ...]
     settings: Mapping[str, Any]
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "levels", tuple(MappingProxyType(dict(l)) for l in self.levels))
+        object.__setattr__(self, "settings", _freeze(dict(self.settings)))
+
 
 def _gains(z: Array) -> PIDGains:
     Kp, Ti, Td = (10.0 ** float(v) for v in z)
@@ -237,7 +245,12 @@ def tune_pid_de(
     if dm.controlled[0] not in plant.state_names:
         raise OptionError(f"the controlled output {dm.controlled[0]!r} is not a state of {plant.name}; the step starts "
                           "from a steady state that holds it")  # fmt: skip
-    lv = tuple(dict(l) for l in levels)
+    if isinstance(levels, Mapping) or not isinstance(levels, Sequence):
+        raise OptionError("levels must be a sequence of mappings input name -> held value, e.g. [{'A_o': 2.7e-6}]")
+    for l in levels:
+        if not isinstance(l, Mapping):
+            raise OptionError(f"each level must be a mapping input name -> held value, got {type(l).__name__}")
+    lv = tuple({k: chk.number(f"level {k}", v) for k, v in l.items()} for l in levels)
     for l in lv:
         for k in l:
             plant.index("input", k)
@@ -245,15 +258,25 @@ def tune_pid_de(
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise OptionError(f"{n}={v!r} must be an integer >= {lo}")
     dur = chk.number("duration", duration, lo=0.0, lo_open=True)
+    if int(round(dur / dm.dt)) < 10:
+        raise OptionError(f"duration {dur:g} s is under 10 samples of {dm.dt:g} s")
     lim = plant.input_limits[[plant.index("input", dm.inputs[0])]] if u_limits is None else u_limits
+    lim = chk.limits("u_limits", lim, 1)
     if bounds is None:
         K0 = 1.0 / max(abs(float(dm.gain()[0, 0])), 1e-300)
         h = dm.dt
         box = ((math.log10(0.3 * K0), math.log10(30.0 * K0)), (math.log10(2 * h), 0.0), (math.log10(h / 10), -1.0))
     else:
-        box = tuple((chk.number("bound", a), chk.number("bound", b)) for a, b in bounds)
-        if len(box) != 3 or any(a >= b for a, b in box):
+        if isinstance(bounds, str) or not isinstance(bounds, Sequence | np.ndarray) or len(bounds) != 3 or not all(
+            isinstance(b, Sequence | np.ndarray) and not isinstance(b, str) and len(b) == 2 for b in bounds
+        ):
             raise OptionError("bounds must be three (low, high) pairs with low < high: log10 of Kp, Ti, Td")
+        box = tuple((chk.number("bound", a), chk.number("bound", b)) for a, b in bounds)
+        if any(a >= b for a, b in box):
+            raise OptionError("bounds must be three (low, high) pairs with low < high: log10 of Kp, Ti, Td")
+    # the step's start states, before the search (an infeasible start would surface from inside it)
+    for l in lv:
+        _start(plant, dm.controlled[0], chk.number("start", start), dm.inputs[0], l)
 
     def controller(z: Array) -> Controller:
         return pid(model, _gains(z), inputs=dm.inputs, controlled=dm.controlled, u_limits=lim)
@@ -273,9 +296,15 @@ def tune_pid_de(
                 break
         return worst
 
-    res = scipy.optimize.differential_evolution(
-        cost, box, popsize=popsize, maxiter=maxiter, seed=seed, polish=False, tol=0.0, init="latinhypercube"
-    )
+    try:
+        res = scipy.optimize.differential_evolution(
+            cost, box, popsize=popsize, maxiter=maxiter, seed=seed, polish=False, tol=0.0, init="latinhypercube"
+        )
+    except RuntimeError as e:  # scipy wraps the cost's errors in its generic map-like RuntimeError
+        inner = e.__cause__ or e.__context__
+        if isinstance(inner, SysIdError):
+            raise inner from None
+        raise
     c = controller(res.x)
     figs = tuple(step_check(plant, c, start=start, target=target, duration=dur, hold=l) for l in lv)
     return DETuning(

@@ -46,7 +46,8 @@ from sysid.closedloop.controllers import Model, design_model
 from sysid.closedloop.reference import Reference
 from sysid.closedloop.runner import LoopRun
 from sysid.curves import CurveFit, CurveModel, Smoothed
-from sysid.errors import OptionError
+from sysid.data import _freeze, thaw
+from sysid.errors import DataError, OptionError
 
 __all__ = [
     "Trajectory",
@@ -124,6 +125,8 @@ class Trajectory:
                 "shorten the transition or hold each level longer"
             )
         if self.sine is not None:
+            if isinstance(self.sine, str) or not isinstance(self.sine, Sequence | np.ndarray) or len(self.sine) != 2:
+                raise OptionError(f"sine={self.sine!r} must be a pair (amplitude, frequency [Hz])")
             a, f = (chk.number("sine amplitude", self.sine[0], lo=0.0), chk.number("sine frequency", self.sine[1]))
             if f <= 0:
                 raise OptionError(f"sine frequency {f!r} must be > 0 Hz")
@@ -139,7 +142,9 @@ class Trajectory:
     ) -> Trajectory:
         """Hold ``start`` for ``hold`` seconds, then move to each of ``levels`` in turn, ``hold`` apart."""
         hold = chk.number("hold", hold, lo=0.0, lo_open=True)
-        lv = tuple(float(v) for v in levels)
+        if isinstance(levels, str) or not isinstance(levels, Sequence | np.ndarray):
+            raise OptionError(f"levels={levels!r} must be a sequence of levels [output unit]")
+        lv = tuple(chk.number("level", v) for v in levels)
         times = tuple(hold * (k + 1) for k in range(len(lv)))
         return cls(start, times, lv, transition, hold * (len(lv) + 1) if duration is None else duration)
 
@@ -170,7 +175,14 @@ class Trajectory:
 
     def derivatives(self, t: ArrayLike) -> Array:
         """``[r, r', r'', r''']`` at times ``t`` [s], shape (n, 4)."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        try:
+            tt = np.atleast_1d(np.asarray(t, dtype=float))
+        except (TypeError, ValueError):
+            raise OptionError(f"t={t!r} must be times [s]") from None
+        if tt.ndim != 1:
+            raise OptionError(f"t must be a 1-D array of times [s]; got shape {tt.shape}")
+        if not np.all(np.isfinite(tt)):
+            raise OptionError("t has non-finite entries (NaN or inf); give finite times [s]")
         if self.sine is not None:
             a, f = self.sine
             w = 2.0 * math.pi * f
@@ -295,9 +307,16 @@ def flat_inputs(derivs: ArrayLike, act: VaneActuator) -> dict[str, Array]:
     Returns ``{"U", "omega", "p", "p_dot", "Q"}``, each shape (n,): the feedforward command and
     the states and flow it implies.
     """
-    X = np.asarray(derivs, dtype=float)
-    if X.ndim != 2 or X.shape[1] != 4 or not np.all(np.isfinite(X)):
+    if not isinstance(act, VaneActuator):
+        raise OptionError(f"act must be a VaneActuator, got {type(act).__name__}")
+    try:
+        X = np.asarray(derivs, dtype=float)
+    except (TypeError, ValueError):
+        raise DataError("derivs must be numbers, shape (n, 4): [psi, psi', psi'', psi''']") from None
+    if X.ndim != 2 or X.shape[1] != 4:
         raise OptionError(f"derivs has shape {X.shape} but should be (n, 4) finite [psi, psi', psi'', psi''']")
+    if not np.all(np.isfinite(X)):
+        raise DataError("derivs has non-finite entries (NaN or inf); give finite [psi, psi', psi'', psi''']")
     w, a, j = X[:, 1], X[:, 2], X[:, 3]
     MF = act.friction.evaluate(w)
     dMF = act.friction.derivative(w)
@@ -389,6 +408,9 @@ class FlatnessLaw:
         object.__setattr__(self, "u0", chk.vector("u0", self.u0, 1))
         object.__setattr__(self, "y0", chk.vector("y0", self.y0, 1))
         object.__setattr__(self, "u_limits", chk.limits("u_limits", self.u_limits, 1))
+        if not isinstance(self.design, Mapping):
+            raise OptionError(f"design must be a mapping, got {type(self.design).__name__}")
+        object.__setattr__(self, "design", _freeze(dict(self.design)))
 
     @property
     def r0(self) -> Array:
@@ -423,6 +445,8 @@ class FlatnessLaw:
 
     def feedforward(self, n: int | None = None) -> Array:
         """``U_ff`` at the first ``n`` samples (default the trajectory's), shape (n,)."""
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0):
+            raise OptionError(f"n={n!r} must be a non-negative number of samples")
         N = int(round(self.trajectory.duration / self.dt)) if n is None else int(n)
         return flat_inputs(self.trajectory.derivatives(self.dt * np.arange(N)), self.actuator)["U"]
 
@@ -442,7 +466,7 @@ class FlatnessLaw:
             "kp": self.kp,
             "trajectory": self.trajectory.describe(),
             "actuator": self.actuator.describe(),
-            "design": dict(self.design),
+            "design": thaw(self.design),
         }
 
 
@@ -482,6 +506,11 @@ def integrator_gain(model: Model, *, inputs: str, controlled: str, omega: float)
     """
     dm = design_model(model, inputs=inputs, controlled=controlled)
     w = chk.number("omega", omega, lo=0.0, lo_open=True)
+    if dm.nx == 0:
+        raise OptionError(
+            f"the model's {dm.inputs[0]} -> {dm.controlled[0]} channel has no dynamics (pure feedthrough), so no "
+            "integrator gain; choose the integrating output (the vane angle)"
+        )
     return float(w * np.abs(dm.freqresp([w])[0, 0, 0]))
 
 

@@ -39,7 +39,9 @@ References
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import control
 import numpy as np
@@ -47,8 +49,9 @@ import scipy.linalg
 import scipy.optimize
 from numpy.typing import ArrayLike, NDArray
 
+from sysid._frozen import lock
 from sysid.closedloop import _checks as chk
-from sysid.errors import OptionError, SolverError
+from sysid.errors import DataError, DimensionError, OptionError, SolverError
 from sysid.models import scale_states, state_scaling
 
 __all__ = [
@@ -82,13 +85,18 @@ def _channel(sys: control.StateSpace, input: str, output: str) -> tuple[Array, A
     i = ins.index(chk.choice("input", input, ins))
     o = outs.index(chk.choice("output", output, outs))
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
-    n = A.shape[0]
-    return A.reshape(n, n), B.reshape(n, -1)[:, [i]], C.reshape(-1, n)[[o]], D[[o]][:, [i]]
+    if not all(np.all(np.isfinite(M)) for M in (A, B, C, D)):
+        raise DataError("the model's matrices have non-finite entries (NaN or inf)")
+    n = A.shape[0] if A.size else 0
+    nu, ny = len(ins), len(outs)
+    return A.reshape(n, n), B.reshape(n, nu)[:, [i]], C.reshape(ny, n)[[o]], D.reshape(ny, nu)[[o]][:, [i]]
 
 
 def _balanced(A: Array, B: Array, C: Array) -> tuple[Array, Array, Array]:
     """``T^-1 A T, T^-1 B, C T`` with ``T`` the diagonal balancing of ``A`` (states of very different
     sizes, metres and pascals, would cost the eigenvalue solvers their accuracy)."""
+    if A.shape[0] == 0:
+        return A, B, C
     return scale_states(state_scaling(A), A, B, C)
 
 
@@ -106,6 +114,7 @@ def transmission_zeros(sys: control.StateSpace, input: str, output: str, *, rtol
     pencil's Jordan blocks at infinity split under rounding into spurious finite zeros of size
     ``||A|| eps^(-1/(r+1))``.) Sorted by real then imaginary part.
     """
+    rtol = chk.number("rtol", rtol, lo=0.0, lo_open=True)
     A, B, C, D = _channel(sys, input, output)
     A, B, C = _balanced(A, B, C)
     n = A.shape[0]
@@ -251,7 +260,7 @@ class PIDEquations:
         Ranks of ``matrix`` and ``[matrix | rhs]``: the poles can be placed iff they are equal.
     placeable : bool
         ``rank == rank_augmented``.
-    gains : dict
+    gains : mapping
         ``Kp, Ki, Kd, lambda`` of the least-squares solution (the exact one when placeable).
     residual : float
         Relative residual ``||M g - rhs|| / ||rhs||`` of that solution.
@@ -266,10 +275,28 @@ class PIDEquations:
     rank: int
     rank_augmented: int
     placeable: bool
-    gains: dict[str, float]
+    gains: Mapping[str, float]
     residual: float
     requested: CArray
     achieved: CArray
+
+    def __post_init__(self) -> None:
+        for n in ("matrix", "rhs", "requested", "achieved"):
+            object.__setattr__(self, n, lock(np.array(getattr(self, n))))
+        object.__setattr__(self, "gains", MappingProxyType({str(k): float(v) for k, v in dict(self.gains).items()}))
+
+
+def _poly(name: str, c: ArrayLike) -> Array:
+    """Real 1-D polynomial coefficients, leading zeros trimmed."""
+    try:
+        a = np.atleast_1d(np.asarray(c))
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be real polynomial coefficients, highest power first") from None
+    if a.ndim != 1:
+        raise DimensionError(f"{name} has shape {a.shape}; give a 1-D list of coefficients, highest power first")
+    if a.dtype.kind not in "biuf":
+        raise OptionError(f"{name} must be real polynomial coefficients (numbers, not {a.dtype}), highest power first")
+    return np.trim_zeros(a.astype(float), "f")
 
 
 def pid_equations(num: ArrayLike, den: ArrayLike, poles: ArrayLike, *, rtol: float = 1e-9) -> PIDEquations:
@@ -290,14 +317,13 @@ def pid_equations(num: ArrayLike, den: ArrayLike, poles: ArrayLike, *, rtol: flo
     -------
     PIDEquations
     """
-    N = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
-    Dn = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+    N, Dn = _poly("num", num), _poly("den", den)
     if N.size == 0 or Dn.size == 0 or not (np.all(np.isfinite(N)) and np.all(np.isfinite(Dn))):
         raise OptionError("num and den must be non-zero finite polynomial coefficients")
     if N.size > Dn.size:
         raise OptionError("G must be proper (deg num <= deg den)")
     rtol = chk.number("rtol", rtol, lo=0.0, lo_open=True)
-    p = chk.poles_closed("poles", poles)
+    p = chk.poles_closed("poles", poles).copy()
     sD = np.polymul([1.0, 0.0], Dn)
     cols = {"Kp": np.polymul(N, [1.0, 0.0]), "Ki": N, "Kd": np.polymul(N, [1.0, 0.0, 0.0])}
     deg = max(sD.size, max(c.size for c in cols.values())) - 1
@@ -325,8 +351,6 @@ def pid_equations(num: ArrayLike, den: ArrayLike, poles: ArrayLike, *, rtol: flo
     gains = dict(zip(("Kp", "Ki", "Kd", "lambda"), (float(v) for v in g), strict=True))
     closed = pad(sD) + gains["Kp"] * pad(cols["Kp"]) + gains["Ki"] * pad(cols["Ki"]) + gains["Kd"] * pad(cols["Kd"])
     achieved = np.roots(np.trim_zeros(closed, "f")) if np.any(closed != 0) else np.zeros(0, dtype=complex)
-    for a in (M, rhs):
-        a.setflags(write=False)
     return PIDEquations(
         matrix=M, rhs=rhs, n_equations=deg + 1, n_unknowns=4, rank=rank, rank_augmented=rank_aug,
         placeable=rank == rank_aug, gains=gains, residual=resid, requested=p,

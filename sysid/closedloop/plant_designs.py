@@ -30,7 +30,7 @@ from sysid.closedloop.controllers import Model
 from sysid.closedloop.de_tuning import pressure_levels, tune_pid_de
 from sysid.closedloop.designs import DESIGNS, Design, DesignRequest, register_design
 from sysid.closedloop.flatness import CROSSOVER, W_EPS, Trajectory, fitted_curves, flatness_control
-from sysid.closedloop.skyhook import design_skyhook
+from sysid.closedloop.skyhook import MEASURED, design_skyhook
 from sysid.errors import OptionError
 
 __all__ = ["PUMP_STEP", "PUMP_PRESSURES"]
@@ -65,9 +65,18 @@ def _integer(params: Mapping[str, str], key: str, default: int, lo: int) -> int:
     return v
 
 
+def _siso(q: DesignRequest, what: str) -> None:
+    if len(q.inputs) != 1 or len(q.controlled) != 1:
+        raise OptionError(
+            f"the {what} design drives one input and controls one output; got inputs {list(q.inputs)}, controlled "
+            f"{list(q.controlled)}"
+        )
+
+
 def _flatness(model: Model, plant: Plant, q: DesignRequest) -> Any:
     from sysid.curves import load_curvefit
 
+    _siso(q, "flatness")
     if q.measured != q.controlled:
         raise OptionError("the flatness law measures only the angle it controls; drop the extra measured outputs")
     p = dict(q.params)
@@ -87,12 +96,18 @@ def _flatness(model: Model, plant: Plant, q: DesignRequest) -> Any:
 
 
 def _skyhook(model: Model, plant: Plant, q: DesignRequest) -> Any:
+    if tuple(q.inputs) != ("i",) or tuple(q.controlled) != ("d",) or not set(q.measured) <= set(MEASURED):
+        raise OptionError(
+            f"the skyhook emulation drives i, controls d and measures {', '.join(MEASURED)}; got inputs "
+            f"{list(q.inputs)}, measured {list(q.measured)}, controlled {list(q.controlled)}"
+        )
     zeta = _number(dict(q.params), "zeta", 0.7)
     return design_skyhook(model, plant, zeta=zeta, u_limits=q.u_limits).controller
 
 
 def _pid_de(model: Model, plant: Plant, q: DesignRequest) -> Any:
     p = dict(q.params)
+    _siso(q, "pid-de")
     if q.measured != q.controlled:
         raise OptionError("a PID measures only the output it controls; drop the extra measured outputs")
     pressures = PUMP_PRESSURES

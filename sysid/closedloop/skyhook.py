@@ -51,6 +51,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import control
@@ -59,11 +60,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from plants.base import Plant
 from plants.rig import Sensor
+from sysid._frozen import lock
 from sysid.closedloop import _checks as chk
 from sysid.closedloop.controllers import Controller, Model, _sys_of, design_model
-from sysid.closedloop.runner import LoopRun, simulate_plant
-from sysid.data import Experiment
-from sysid.errors import OptionError, SolverError
+from sysid.closedloop.runner import LoopRun, _check_law, simulate_plant
+from sysid.data import Experiment, _freeze
+from sysid.errors import DataError, DimensionError, OptionError, SolverError
 from sysid.models import tf_to_ss
 
 __all__ = [
@@ -108,6 +110,7 @@ GRID = {"kp": (5.0, 10.0, 20.0), "td": (0.0, 5e-3), "kpf": (3e-9, 1e-8, 3e-8)}
 W_HP = 2.0
 #: frequencies [Hz] at which design_skyhook evaluates the emulation on the model
 DESIGN_FREQS = np.array([0.25, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 7.0, 10.0, 15.0])
+DESIGN_FREQS.setflags(write=False)
 
 
 def _car(plant: Plant) -> Any:
@@ -120,7 +123,13 @@ def ideal_transmissibility(plant: Plant, f: ArrayLike, *, zeta: float = 0.7) -> 
     """``Zs/Zu = ks / (ms s^2 + b s + ks)`` of the ideal inertial damper at ``f`` [Hz], ``b = 2 zeta sqrt(ms ks)``."""
     p = _car(plant)
     z = chk.number("zeta", zeta, lo=0.0, lo_open=True)
-    s = 2j * math.pi * np.asarray(f, dtype=float)
+    try:
+        fa = np.asarray(f, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError(f"frequencies {f!r} must be numbers [Hz]") from None
+    if not np.all(np.isfinite(fa)) or np.any(fa < 0):
+        raise OptionError(f"frequencies must be finite and >= 0 Hz; got {fa.tolist()}")
+    s = 2j * math.pi * fa
     b = 2.0 * z * math.sqrt(p.ms * p.ks)
     return p.ks / (p.ms * s * s + b * s + p.ks)
 
@@ -150,6 +159,32 @@ class RoadExcitation:
     period: int = 0
     lines: Array = field(default_factory=lambda: np.zeros(0))
 
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        arrs = {}
+        for n in ("vr", "zr", "zr_at_samples", "lines"):
+            try:
+                a = np.array(getattr(self, n), dtype=float)
+            except (TypeError, ValueError):
+                raise DataError(f"road {n} must be an array of numbers") from None
+            if a.ndim != 1:
+                raise DimensionError(f"road {n} has shape {a.shape} but should be 1-D")
+            if not np.all(np.isfinite(a)):
+                raise DataError(f"road {n} has non-finite entries")
+            arrs[n] = a
+        N = arrs["vr"].size
+        if N == 0 or arrs["zr"].size != N or arrs["zr_at_samples"].size != N:
+            raise DimensionError(
+                f"road vr, zr, zr_at_samples have {N}, {arrs['zr'].size}, {arrs['zr_at_samples'].size} samples; "
+                "give the same non-zero number"
+            )
+        for n, a in arrs.items():
+            set_(self, n, lock(a))
+        set_(self, "dt", chk.number("dt", self.dt, lo=0.0, lo_open=True))
+        if isinstance(self.period, bool) or not isinstance(self.period, int | np.integer) or self.period < 0:
+            raise OptionError(f"period={self.period!r} must be a non-negative integer (samples)")
+        set_(self, "period", int(self.period))
+
     @property
     def N(self) -> int:
         return int(self.vr.size)
@@ -164,8 +199,6 @@ def _road(vr: Array, dt: float, period: int = 0, lines: Array | None = None) -> 
 
     zr = road_height(vr, dt)
     at = zr - 0.5 * dt * vr  # zr(t_k): the interval mean less half the interval's rise
-    for a in (vr, zr, at):
-        a.setflags(write=False)
     return RoadExcitation(vr, zr, at, dt, period, np.zeros(0) if lines is None else lines)
 
 
@@ -376,7 +409,13 @@ def skyhook_controller(
         raise OptionError(f"gains must be SkyhookGains, got {type(gains).__name__}")
     lk = chk.number("leak", leak, lo=0.0, lo_open=True)
     dm = design_model(model, inputs="i", measured=MEASURED, controlled="d", minimal=False)
-    Kv, a = velocity_source(model) if velocity is None else velocity
+    if velocity is None:
+        Kv, a = velocity_source(model)
+    else:
+        if isinstance(velocity, str) or not isinstance(velocity, Sequence | np.ndarray) or len(velocity) != 2:
+            raise OptionError(f"velocity={velocity!r} must be a pair (Kv, a): (m/s)/A and the spool pole [rad/s]")
+        Kv = chk.number("velocity Kv", velocity[0], lo=0.0, lo_open=True)
+        a = chk.number("velocity spool pole a", velocity[1], lo=0.0, lo_open=True)
     G = _gref(plant, zeta, lk)
     Kref, Kd_, KF = _paths(gains, Kv, a, p.A)
     K = control.tf([[Kd_.num[0][0], (Kref * G).num[0][0], KF.num[0][0]]],
@@ -454,6 +493,30 @@ class SkyhookDesign:
     band: float
     candidates: tuple[Mapping[str, Any], ...]
 
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "damping", MappingProxyType({float(k): float(v) for k, v in dict(self.damping).items()}))
+        set_(self, "frequencies", lock(np.array(self.frequencies, dtype=float)))
+        set_(self, "predicted_error", lock(np.array(self.predicted_error, dtype=float)))
+        set_(self, "candidates", tuple(_freeze(dict(c)) for c in self.candidates))
+
+
+def _grid(grid: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, ...]]:
+    """The gain grid of :func:`design_skyhook`: :data:`GRID` with the given entries replaced."""
+    if grid is None:
+        return dict(GRID)
+    if not isinstance(grid, Mapping):
+        raise OptionError(f"grid must be a mapping of {', '.join(GRID)} to gain values, got {type(grid).__name__}")
+    unknown = [k for k in grid if k not in GRID]
+    if unknown:
+        raise OptionError(f"unknown grid key(s) {unknown}; the grid has {', '.join(GRID)}")
+    out = dict(GRID)
+    for k, v in grid.items():
+        if isinstance(v, str) or not isinstance(v, Sequence | np.ndarray) or len(v) == 0:
+            raise OptionError(f"grid[{k!r}]={v!r} must be a non-empty sequence of numbers")
+        out[k] = tuple(chk.number(f"grid {k}", x, lo=0.0) for x in v)
+    return out
+
 
 def _band(f: Array, err: Array, level: float = 0.1) -> float:
     bad = np.flatnonzero(~(err < level))
@@ -492,8 +555,14 @@ def design_skyhook(
         raise OptionError(
             f"the emulation's design model needs the input i and the outputs d, a_u, F; it lacks {missing}"
         )
+    missing = ([] if "vr" in sys.input_labels else ["vr"]) + [n for n in ("a_s",) if n not in sys.output_labels]
+    if missing:
+        raise OptionError(
+            f"the emulation's design model needs the road input vr and the output a_s too (identify_actuator); it "
+            f"lacks {missing}"
+        )
     md = chk.number("min_damping", min_damping, lo=0.0)
-    g = dict(GRID if grid is None else grid)
+    g = _grid(grid)
     velocity = velocity_source(model)
     p = _car(plant)
     f = DESIGN_FREQS
@@ -531,9 +600,7 @@ def design_skyhook(
             f"no gains of the grid keep a damping ratio of {md:g} for actuator gains {GAIN_FACTORS}; widen the grid"
         )
     _, gains, c, damp, err = best
-    for a in (f, err):
-        a.setflags(write=False)
-    return SkyhookDesign(c, gains, damp, f.copy(), err, _band(f, err), tuple(cands))
+    return SkyhookDesign(c, gains, damp, f, err, _band(f, err), tuple(cands))
 
 
 def _tf_at(tf: Any, s: CArray) -> CArray:
@@ -559,6 +626,7 @@ def emulation_run(
     at rest on the road's first height.
     """
     _car(plant)
+    _check_law(controller)
     if not isinstance(road, RoadExcitation):
         raise OptionError(f"road must be a RoadExcitation, got {type(road).__name__}")
     if abs(road.dt - controller.dt) > 1e-12 * controller.dt:
@@ -588,6 +656,10 @@ class Transmissibility:
     measured: CArray
     ideal: CArray
     error: Array
+
+    def __post_init__(self) -> None:
+        for n in ("frequencies", "measured", "ideal", "error"):
+            object.__setattr__(self, n, lock(np.array(getattr(self, n))))
 
     def band(self, level: float = 0.1) -> float:
         """Highest line up to which the error stays below ``level`` [Hz] (0 when the first line fails)."""
@@ -619,8 +691,19 @@ def transmissibility(run: LoopRun, road: RoadExcitation, plant: Plant, *, zeta: 
     """
     if not isinstance(run, LoopRun) or not run.completed:
         raise OptionError("transmissibility needs a completed LoopRun (the emulation stopped or diverged)")
-    if road.period <= 0 or run.n != road.N:
+    if not isinstance(road, RoadExcitation):
+        raise OptionError(f"road must be a RoadExcitation, got {type(road).__name__}")
+    if road.period <= 0 or road.lines.size == 0 or run.n != road.N:
         raise OptionError("transmissibility needs a periodic road (road_multisine) of the run's length")
+    _car(plant)
+    if "vr" not in run.input_names or not {"vs", "vu"} <= set(run.state_names):
+        raise OptionError("transmissibility needs a run of the quarter car (input vr, states vs and vu)")
+    vr = run.u[:, run.input_names.index("vr")]
+    tol = 1e-9 * max(float(np.max(np.abs(road.vr))), 1e-300)
+    if abs(run.dt - road.dt) > 1e-12 * road.dt or float(np.max(np.abs(vr - road.vr))) > tol:
+        raise OptionError(
+            "the run was not made over this road (its road velocity vr differs); pass the road the run was made with"
+        )
     iv, iu = run.state_names.index("vs"), run.state_names.index("vu")
     n = road.period
     P = road.N // n
@@ -632,6 +715,4 @@ def transmissibility(run: LoopRun, road: RoadExcitation, plant: Plant, *, zeta: 
     T = X[k, 0] / X[k, 1]
     ideal = ideal_transmissibility(plant, road.lines, zeta=zeta)
     err = np.abs(T / ideal - 1.0)
-    for a in (T, ideal, err):
-        a.setflags(write=False)
-    return Transmissibility(np.array(road.lines), T, ideal, err)
+    return Transmissibility(road.lines, T, ideal, err)
