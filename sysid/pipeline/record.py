@@ -31,11 +31,6 @@ def layout_of(ctx: PlantRun) -> PlantLayout:
     val = s.get("validation", {})
     est = s.get("estimation", {})
     cl = s.get("closed_loop", {})
-    spans = {}
-    for group, sig in (("validation", val), ("inputs", s.get("inputs", {})), ("estimation", est), ("closed_loop", cl)):
-        t = sig.get("t") if isinstance(sig, dict) else None
-        if t is not None and len(t) > 1:
-            spans[group] = (float(t[0]), float(t[-1]))
     return PlantLayout(
         name=ctx.name,
         outputs=tuple(val.get("names", ())),
@@ -43,7 +38,6 @@ def layout_of(ctx: PlantRun) -> PlantLayout:
         states=tuple(est.get("states", ())),
         closed_loop=tuple(cl.get("names", ())),
         panels=tuple(panels),
-        spans=spans,
     )
 
 

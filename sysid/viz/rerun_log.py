@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -111,10 +111,6 @@ class PlantLayout:
     states: tuple[str, ...] = ()
     closed_loop: tuple[str, ...] = ()
     panels: tuple[str, ...] = ("summary", "residuals", "hsv", "bode", "curves")
-    #: ``(t0, t1)`` [s] of the signals of each group of time-series views (``"validation"``,
-    #: ``"inputs"``, ``"estimation"``, ``"closed_loop"``): the views show that span, not the whole
-    #: timeline (which the longest plant's record sets for every tab)
-    spans: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 #: the 2D plots' canvas (plot2d draws the data in [0, 1000] x [0, 600], y down) with room for the
@@ -126,17 +122,6 @@ def _plot_view(name: str, origin: str) -> rrb.Spatial2DView:
     return rrb.Spatial2DView(name=name, origin=origin, visual_bounds=_PLOT_BOUNDS)
 
 
-def _series_view(name: str, origin: str, span: tuple[float, float] | None) -> rrb.TimeSeriesView:
-    if span is None:
-        return rrb.TimeSeriesView(name=name, origin=origin)
-    visible = rrb.VisibleTimeRange(
-        "time",
-        start=rrb.TimeRangeBoundary.absolute(seconds=float(span[0])),
-        end=rrb.TimeRangeBoundary.absolute(seconds=float(span[1])),
-    )
-    return rrb.TimeSeriesView(name=name, origin=origin, time_ranges=[visible])
-
-
 def workbench_blueprint(plants: Sequence[PlantLayout]) -> rrb.Blueprint:
     """The default layout: one tab per plant (a grid of views), then the run log."""
     tabs = []
@@ -145,9 +130,9 @@ def workbench_blueprint(plants: Sequence[PlantLayout]) -> rrb.Blueprint:
         if "summary" in p.panels:
             views.append(rrb.TextDocumentView(name=f"{p.name}: summary", origin=f"/{p.name}/summary"))
         for o in p.outputs:
-            views.append(_series_view(f"output {o}", f"/{p.name}/outputs/{o}", p.spans.get("validation")))
+            views.append(rrb.TimeSeriesView(name=f"output {o}", origin=f"/{p.name}/outputs/{o}"))
         if p.inputs:
-            views.append(_series_view("inputs", f"/{p.name}/inputs", p.spans.get("inputs")))
+            views.append(rrb.TimeSeriesView(name="inputs", origin=f"/{p.name}/inputs"))
         if "residuals" in p.panels:
             views.append(_plot_view("residual correlation", f"/{p.name}/residuals"))
         if "hsv" in p.panels:
@@ -161,9 +146,9 @@ def workbench_blueprint(plants: Sequence[PlantLayout]) -> rrb.Blueprint:
             views.append(_plot_view("friction", f"/{p.name}/curves/friction"))
             views.append(_plot_view("leakage", f"/{p.name}/curves/leakage"))
         for s in p.states:
-            views.append(_series_view(f"estimate {s}", f"/{p.name}/estimation/{s}", p.spans.get("estimation")))
+            views.append(rrb.TimeSeriesView(name=f"estimate {s}", origin=f"/{p.name}/estimation/{s}"))
         for o in p.closed_loop:
-            views.append(_series_view(f"closed loop {o}", f"/{p.name}/closed_loop/{o}", p.spans.get("closed_loop")))
+            views.append(rrb.TimeSeriesView(name=f"closed loop {o}", origin=f"/{p.name}/closed_loop/{o}"))
         cols = 3 if len(views) > 4 else 2
         tabs.append(rrb.Grid(*views, grid_columns=cols, name=p.name))
     tabs.append(rrb.Vertical(rrb.TextLogView(name="log", origin="/log"), name="log"))

@@ -174,19 +174,3 @@ def test_a_run_that_stops_midway_leaves_the_previous_run_in_place(tmp_path, monk
                                 force=True, seed=3))  # fmt: skip
     assert r.folder == tmp_path / "r" and json.loads((r.folder / "report.json").read_text())["run"]["seed"] == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # the interrupted run's staging folder is gone
-
-
-def test_the_record_layout_gives_each_group_of_plots_its_own_time_span(tmp_path):
-    """The record's views share one timeline, which the longest record (the VCC's 600 s) sets;
-    each group of time-series views is given the span of its own signals instead."""
-    from plants import get_plant
-    from sysid.pipeline.context import PlantRun
-    from sysid.pipeline.record import layout_of
-
-    ctx = PlantRun(name="servo_cylinder", plant=get_plant("servo_cylinder"), folder=tmp_path, quick=True, seed=0)
-    ctx.signals["validation"] = {"t": np.arange(0.0, 3.5, 0.001), "names": ["x"]}
-    ctx.signals["closed_loop"] = {"t": np.arange(0.0, 2.0, 0.001), "names": ["x"]}
-    lay = layout_of(ctx)
-    assert lay.spans["validation"] == (0.0, pytest.approx(3.499))
-    assert lay.spans["closed_loop"][1] == pytest.approx(1.999)
-    assert "estimation" not in lay.spans
