@@ -850,7 +850,10 @@ def excitation_order(us: Sequence[NDArray[np.float64]], m_max: int, *, rtol: flo
     columns in all, ``m_max`` is returned (too little data is reported by the order checks).
     """
     nu = us[0].shape[1]
-    rms = np.sqrt(np.mean(np.vstack(us) ** 2, axis=0))
+    U = np.vstack(us)
+    peak = np.max(np.abs(U), axis=0) if U.size else np.ones(nu)
+    peak = np.where(peak > 0, peak, 1.0)
+    rms = peak * np.sqrt(np.mean((U / peak) ** 2, axis=0))  # scaled first: inputs near 1e160 do not overflow
     rms = np.where(rms > 0, rms, 1.0)
     c = m_max * nu
     acc = QRAccumulator(c)

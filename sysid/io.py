@@ -389,7 +389,13 @@ def _check_time(t: NDArray[np.float64], dt: float | None, path: Path | str) -> f
         raise DataError(f"{path} has non-finite values in its time column")
     steps = np.diff(t)
     step = (t[-1] - t[0]) / (t.size - 1)
-    if step <= 0 or np.max(np.abs(steps - step)) > TIME_UNIFORMITY_RTOL * step:
+    if np.any(steps <= 0):
+        k = int(np.argmax(steps <= 0))
+        raise DataError(
+            f"{path}: the time column does not increase at row {k + 1} ({t[k]:.6g} s, then {t[k + 1]:.6g} s); "
+            "sort the rows, or leave the time column out and give --dt"
+        )
+    if np.max(np.abs(steps - step)) > TIME_UNIFORMITY_RTOL * step:
         k = int(np.argmax(np.abs(steps - step)))
         raise DataError(
             f"{path} has a non-uniform time column (step {steps[k]:.6g} s at row {k + 1} against a mean "

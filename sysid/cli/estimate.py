@@ -107,8 +107,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend",
         choices=("fast", "filterpy"),
         default=None,
-        help="fast (compiled) or filterpy (the reference implementation); default fast for kf/ss, fast "
-        "for ekf where the plant is compiled",
+        help="fast (compiled) or filterpy (the reference implementation); default fast, and filterpy for an "
+        "ekf on a plant that is not compiled (ukf: filterpy always)",
     )
     p.add_argument("--smooth", action="store_true", help="write RTS-smoothed estimates instead of filtered ones")
     p.add_argument(

@@ -6,6 +6,7 @@ import argparse
 
 from plants import get_plant, plant_class, plant_names
 from sysid.cli._common import Formatter, emit_json
+from sysid.errors import OptionError
 
 EXAMPLE = """examples:
   sysid plants
@@ -23,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.name is None and args.linearize:
+        raise OptionError("--linearize needs a plant name: sysid plants NAME --linearize")
     if args.name is None:
         rows = [
             {"name": n, "title": plant_class(n).title, "states": len(plant_class(n).states),

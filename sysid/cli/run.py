@@ -37,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", help="run folder name (default: a timestamp)")
     p.add_argument("--force", action="store_true", help="replace an existing run folder")
     p.add_argument("--no-record", action="store_true", help="do not write workbench.rrd")
-    p.add_argument("--jobs", type=int, default=0, help="worker processes, one plant each (default: up to 2)")
+    p.add_argument(
+        "--jobs", type=int, default=0, help="worker processes, one plant each (0, the default: automatic, up to 2)"
+    )
     p.add_argument("--json", action="store_true", help="print report.json on stdout")
     p.set_defaults(func=run)
 

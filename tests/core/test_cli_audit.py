@@ -305,3 +305,16 @@ def test_a_repeated_warning_prints_once(capsys):
         show(UserWarning("matrix is ill-conditioned"), UserWarning, "f.py", 1)
     show(UserWarning("another"), UserWarning, "f.py", 2)
     assert capsys.readouterr().err.splitlines() == ["warning: matrix is ill-conditioned", "warning: another"]
+
+
+def test_small_cli_mends(capsys, tmp_path):
+    code, _, err = run(capsys, ["plants", "--linearize"])
+    assert code == 2
+    _one_error(err, "--linearize needs a plant name")
+    (tmp_path / "ct.csv").write_text("t,u,y\n0,1,2\n0,2,3\n0,3,4\n")
+    code, _, err = run(capsys, ["info", str(tmp_path / "ct.csv"), "--inputs", "u", "--outputs", "y"])
+    assert code == 2
+    _one_error(err, "the time column does not increase at row 1")
+    # inputs near 1e160 overflowed the RMS used by the excitation check (order 0 reported)
+    u = np.random.default_rng(0).standard_normal((2000, 1))
+    assert _lti.excitation_order([1e160 * u], 8) == _lti.excitation_order([u], 8) == 8
