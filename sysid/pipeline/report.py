@@ -47,10 +47,18 @@ def summary_rows(report: dict[str, Any]) -> list[dict[str, str]]:
     return rows
 
 
+def _orders(m: dict[str, Any]) -> str:
+    """``na/nb/nk`` of an ARX model (its state dimension says little), else ``nx``."""
+    o = m.get("orders", {})
+    if all(k in o for k in ("na", "nb", "nk")):
+        return f"na={o['na']} nb={o['nb']} nk={o['nk']}"
+    return f"nx={m['nx']}"
+
+
 def _model_cell(m: dict[str, Any] | None) -> str:
     if not m:
         return "-"
-    return f"nx={m['nx']}, {_num(m['fit']['min'])} %"
+    return f"{_orders(m)}, {_num(m['fit']['min'])} %"
 
 
 def _valid_to(bandwidth: Any) -> str:
@@ -123,7 +131,7 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
                 continue
             for rec in ("multisine", "steps"):
                 fit = ident[m]["fit"][rec]
-                rows.append({"model": m, "nx": str(ident[m]["nx"]), "record": rec,
+                rows.append({"model": m, "orders": _orders(ident[m]), "record": rec,
                              **{o: _num(fit[o]) for o in outs}})
         lines += [_table(rows), ""]
         res = ident.get("resid")
@@ -203,17 +211,19 @@ def _section_table(sec: dict[str, Any]) -> str:
 
 #: what the summary table's columns mean (printed under it)
 LEGEND = """\
-Columns: **arx, n4sid, pem**: model order and the worst validation fit (MATLAB's fit %, simulation
+Columns: **arx, n4sid, pem**: model orders and the worst validation fit (MATLAB's fit %, simulation
 with the initial state estimated) over the plant's outputs and its two validation records
 (multisine, steps). **reduction**: the plant's default singular-perturbation split, states full ->
 reduced, the largest relative frequency-response error in the band (inputs and outputs in their
 typical scales) and the frequency up to which that error stays below 10 %. **estimation**: the
 mean NIS (identified model's Kalman filter, validation record) or NEES (EKF/UKF on the plant,
 against the true states) over its degrees of freedom, *ok* when the time-averaged statistic is
-inside its 95 % chi-square band. **closed loop**: controllers designed on the identified and the
-reduced model; *validated* when the model's closed loop predicts the nonlinear plant's with a fit
-of at least the threshold (90 %) on every controlled output and the plant loop stays stable (it
-scores the model, not the controller's performance)."""
+inside its 95 % chi-square band. **closed loop**: controllers designed on an identified model (an
+N4SID model of the loop's own input-output channel, order `model_order`, not the multi-output
+model of the identification columns) and on the reduced model; *validated* when the model's
+closed loop predicts the nonlinear plant's with a fit of at least the threshold (90 %) on every
+controlled output and the plant loop stays stable (it scores the model, not the controller's
+performance)."""
 
 
 def markdown_report(report: dict[str, Any], timing: dict[str, Any] | None = None) -> str:
