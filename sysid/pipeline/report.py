@@ -162,7 +162,8 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
         sec = p.get(section)
         if sec:
             body = _curves_table(sec) if section == "curves" and sec.get("available") else _section_table(sec)
-            lines += [f"### {section.replace('_', ' ').capitalize()}", "", body, ""]
+            if body:
+                lines += [f"### {section.replace('_', ' ').capitalize()}", "", body, ""]
     return "\n".join(lines)
 
 

@@ -58,7 +58,7 @@ def test_report_holds_every_section(quick_run):
         assert set(cl[m]["closed_loop_fit"]) == {"theta"} and isinstance(cl[m]["validated"], bool)
     assert report["plants"]["bicycle"]["study"]["available"] is True
     md = (folder / "report.md").read_text()
-    assert "## swashplate_pump" in md and "| model | nx | record |" in md
+    assert "## swashplate_pump" in md and "| model | orders | record |" in md
 
 
 def test_record_matches_the_report(quick_run, rrd_reader):
