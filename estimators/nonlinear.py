@@ -1105,7 +1105,7 @@ def unscented_kalman_filter(
     from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
     for name, v in (("alpha", alpha), ("beta", beta), ("kappa", kappa)):
-        if not (isinstance(v, int | float) and math.isfinite(v)):
+        if isinstance(v, bool) or not (isinstance(v, int | float | np.integer | np.floating) and math.isfinite(v)):
             raise OptionError(f"{name}={v!r} must be a finite number")
     if not alpha > 0:
         raise OptionError(f"alpha={alpha!r} must be > 0 (the spread of the sigma points)")

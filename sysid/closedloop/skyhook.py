@@ -292,6 +292,8 @@ def skyhook_records(plant: Plant, *, seed: int = 0) -> list[Experiment]:
     from plants.standard import standard_experiment
 
     _car(plant)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise OptionError(f"seed={seed!r} must be an integer >= 0")
     return [standard_experiment(plant, "prbs", seed=seed), road_record(plant, seed=seed + 1)]
 
 

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 from plants.base import Plant
@@ -66,11 +67,12 @@ from sysid.errors import OptionError, PlantError
 __all__ = ["plant_with_fitted_curves", "fitted_parameters", "SUPPORTED_PLANTS"]
 
 #: plants whose parameters carry the fitted curve families, and the units their curves are in
-SUPPORTED_PLANTS: Mapping[str, Mapping[str, tuple[str, str]]] = {
-    "rotary_vane": {"friction": ("rad/s", "N m"), "leakage": ("Pa", "m^3/s")},
-    "rotary_vane_blocked": {"friction": ("rad/s", "N m"), "leakage": ("Pa", "m^3/s")},
-    "servo_cylinder": {"friction": ("m/s", "N"), "leakage": ("Pa", "m^3/s")},
-}
+SUPPORTED_PLANTS: Mapping[str, Mapping[str, tuple[str, str]]] = MappingProxyType({
+    "rotary_vane": MappingProxyType({"friction": ("rad/s", "N m"), "leakage": ("Pa", "m^3/s")}),
+    # the vane with its rotor held (plants.rotary_vane.RotaryVaneBlocked, the leakage rig test)
+    "rotary_vane_blocked": MappingProxyType({"friction": ("rad/s", "N m"), "leakage": ("Pa", "m^3/s")}),
+    "servo_cylinder": MappingProxyType({"friction": ("m/s", "N"), "leakage": ("Pa", "m^3/s")}),
+})
 
 
 def _model(curve: CurveFit | CurveModel | None, kind: str) -> CurveModel | None:

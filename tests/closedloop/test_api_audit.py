@@ -380,3 +380,11 @@ def test_pid_equations_refuses_bad_numerators(num, error):
 def test_start_state_refuses_a_string_level(servo):
     with pytest.raises(OptionError, match="level"):
         cases.start_state(servo, "a")  # type: ignore[arg-type]
+
+
+def test_skyhook_records_refuse_a_negative_seed():
+    from plants import get_plant
+    from sysid.closedloop.skyhook import skyhook_records
+
+    with pytest.raises(OptionError, match="seed=-1"):
+        skyhook_records(get_plant("quarter_car"), seed=-1)
