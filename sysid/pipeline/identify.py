@@ -87,7 +87,9 @@ def run_identification(ctx: PlantRun) -> dict[str, Any]:
     for name in ("arx", "n4sid", "pem"):
         save_model(ctx.models[name], folder / f"{name}.json", overwrite=True)
         fit = report[name]["fit"]["min"]
-        ctx.note("INFO", f"{name} (nx={ctx.models[name].nx}) worst validation fit {fit:.1f} %")
+        # a worst fit below 50 % (an error norm above half the output's variation) is flagged
+        level = "INFO" if fit >= 50.0 else "WARN"
+        ctx.note(level, f"{name} (nx={ctx.models[name].nx}) worst validation fit {fit:.1f} %")
         for w in report[name]["warnings"]:
             ctx.note("WARN", f"{name}: {w}")
 

@@ -108,7 +108,8 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     hsv = np.asarray(bt.hsv, dtype=float)
     report["hsv"] = hsv.tolist()
     ctx.signals["hsv"] = hsv
-    ctx.note("INFO", f"SP ({split_name}) {full.nstates}->{order} states kept {', '.join(sp.kept)}: "
+    level = "INFO" if report["sp"]["freq_rel_error_pct"] <= 10.0 else "WARN"  # the 10 % of the band's definition
+    ctx.note(level, f"SP ({split_name}) {full.nstates}->{order} states kept {', '.join(sp.kept)}: "
              f"FRF error {report['sp']['freq_rel_error_pct']:.2f} % below {w_max / 2 / np.pi:.3g} Hz "
              "(outputs in their typical scales)")
     # Bode of the first excited input to the first output: full, SP, BT and the identified N4SID model
