@@ -122,35 +122,47 @@ def _plot_view(name: str, origin: str) -> rrb.Spatial2DView:
     return rrb.Spatial2DView(name=name, origin=origin, visual_bounds=_PLOT_BOUNDS)
 
 
+def _plant_groups(p: PlantLayout) -> list[tuple[str, list[Any]]]:
+    """A plant's views in the groups that become its sub-tabs (empty groups left out)."""
+    ident: list[Any] = []
+    if "summary" in p.panels:
+        ident.append(rrb.TextDocumentView(name=f"{p.name}: summary", origin=f"/{p.name}/summary"))
+    ident += [rrb.TimeSeriesView(name=f"output {o}", origin=f"/{p.name}/outputs/{o}") for o in p.outputs]
+    if p.inputs:
+        ident.append(rrb.TimeSeriesView(name="inputs", origin=f"/{p.name}/inputs"))
+    if "residuals" in p.panels:
+        ident.append(_plot_view("residual correlation", f"/{p.name}/residuals"))
+    red: list[Any] = []
+    if "hsv" in p.panels:
+        red.append(rrb.BarChartView(name="Hankel singular values [dB re first]", origin=f"/{p.name}/hsv"))
+    if "bode" in p.panels:
+        red += [_plot_view("Bode magnitude", f"/{p.name}/bode/magnitude"),
+                _plot_view("Bode phase", f"/{p.name}/bode/phase")]  # fmt: skip
+    if "steps" in p.panels:
+        red.append(_plot_view("reduced models: step", f"/{p.name}/reduction/steps"))
+    curves: list[Any] = []
+    if "curves" in p.panels:
+        curves += [_plot_view("friction", f"/{p.name}/curves/friction"),
+                   _plot_view("leakage", f"/{p.name}/curves/leakage")]  # fmt: skip
+    est = [rrb.TimeSeriesView(name=f"estimate {s}", origin=f"/{p.name}/estimation/{s}") for s in p.states]
+    loop = [rrb.TimeSeriesView(name=f"closed loop {o}", origin=f"/{p.name}/closed_loop/{o}") for o in p.closed_loop]
+    groups = [("identification", ident), ("reduction", red), ("curves", curves), ("estimation", est),
+              ("closed loop", loop)]  # fmt: skip
+    return [(name, views) for name, views in groups if views]
+
+
 def workbench_blueprint(plants: Sequence[PlantLayout]) -> rrb.Blueprint:
-    """The default layout: one tab per plant (a grid of views), then the run log."""
+    """The default layout: one tab per plant, then the run log.
+
+    A plant's tab has a sub-tab per step of the run (identification, reduction, curves, estimation,
+    closed loop), each a grid of its views: one grid of every view of a plant (up to 20) left each
+    view too small to read its legend and axes.
+    """
     tabs = []
     for p in plants:
-        views: list[Any] = []
-        if "summary" in p.panels:
-            views.append(rrb.TextDocumentView(name=f"{p.name}: summary", origin=f"/{p.name}/summary"))
-        for o in p.outputs:
-            views.append(rrb.TimeSeriesView(name=f"output {o}", origin=f"/{p.name}/outputs/{o}"))
-        if p.inputs:
-            views.append(rrb.TimeSeriesView(name="inputs", origin=f"/{p.name}/inputs"))
-        if "residuals" in p.panels:
-            views.append(_plot_view("residual correlation", f"/{p.name}/residuals"))
-        if "hsv" in p.panels:
-            views.append(rrb.BarChartView(name="Hankel singular values [dB re first]", origin=f"/{p.name}/hsv"))
-        if "bode" in p.panels:
-            views.append(_plot_view("Bode magnitude", f"/{p.name}/bode/magnitude"))
-            views.append(_plot_view("Bode phase", f"/{p.name}/bode/phase"))
-        if "steps" in p.panels:
-            views.append(_plot_view("reduced models: step", f"/{p.name}/reduction/steps"))
-        if "curves" in p.panels:
-            views.append(_plot_view("friction", f"/{p.name}/curves/friction"))
-            views.append(_plot_view("leakage", f"/{p.name}/curves/leakage"))
-        for s in p.states:
-            views.append(rrb.TimeSeriesView(name=f"estimate {s}", origin=f"/{p.name}/estimation/{s}"))
-        for o in p.closed_loop:
-            views.append(rrb.TimeSeriesView(name=f"closed loop {o}", origin=f"/{p.name}/closed_loop/{o}"))
-        cols = 3 if len(views) > 4 else 2
-        tabs.append(rrb.Grid(*views, grid_columns=cols, name=p.name))
+        subtabs = [rrb.Grid(*views, grid_columns=3 if len(views) > 4 else 2, name=name)
+                   for name, views in _plant_groups(p)]  # fmt: skip
+        tabs.append(rrb.Tabs(*subtabs, name=p.name))
     tabs.append(rrb.Vertical(rrb.TextLogView(name="log", origin="/log"), name="log"))
     return rrb.Blueprint(
         rrb.Tabs(*tabs),
@@ -248,7 +260,7 @@ class Recorder:
 
     # -- time series -----------------------------------------------------------------------------
     def series(self, entity: str, t: ArrayLike, values: ArrayLike, *, name: str, role: str | None = None,
-               width: float = 1.5) -> None:
+               width: float = 2.0) -> None:
         """A scalar time series ``values (N,)`` at times ``t (N,)`` [s], drawn as a named line."""
         t = np.asarray(t, dtype=float)
         v = np.asarray(values, dtype=float).ravel()

@@ -79,14 +79,17 @@ def shots(vulkan, record, tmp_path_factory):
 
 
 def test_every_tab_and_view_captured(shots, record, rrd):
-    assert [p.name for p in shots.pages] == ["servo", "vane", "log"]
+    # a sub-tab per step of the run under each plant's tab (sysid.viz.rerun_log.workbench_blueprint)
+    servo = ["servo_identification", "servo_reduction", "servo_curves", "servo_estimation", "servo_closed loop"]
+    assert [p.name for p in shots.pages] == [*servo, "vane_identification", "log"]
     assert all(p.settled for p in shots.pages)
     want = sorted((v["name"], v["origin"]) for v in rrd.blueprint_views(record.path))
     assert sorted((v.name, v.origin) for v in shots.views) == want
     for f in shots.files:
         assert f.is_file() and f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", f
     assert shots.window.name == "wb.png"
-    assert {p.path.name for p in shots.pages} == {"wb_servo.png", "wb_vane.png", "wb_log.png"}
+    names = [*servo, "vane_identification", "log"]
+    assert {p.path.name for p in shots.pages} == {f"wb_{n.replace(' ', '-')}.png" for n in names}
     assert _image(shots.window).shape == (WINDOW[1], WINDOW[0], 3)  # logical px = px in headless mode
 
 
