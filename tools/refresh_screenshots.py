@@ -1,4 +1,4 @@
-"""Regenerate ``docs/screenshots/*.png``: one image per plant tab of a quick workbench run.
+"""Regenerate ``docs/screenshots/*.png``: one image per sub-tab of each plant of a quick workbench run.
 
 Usage::
 
@@ -7,8 +7,9 @@ Usage::
 
 Steps: ``sysid run --quick --name screenshots`` into a temporary folder (or, with ``--synthetic`` or
 when this checkout has no ``sysid run`` yet, the synthetic record that ``tests/viz/conftest.py``
-builds), then ``sysid view RUN --screenshot TMP/workbench.png``; the window image of each plant tab
-(every tab but the run log) is saved, losslessly recompressed, as ``docs/screenshots/<plant>.png``.
+builds), then ``sysid view RUN --screenshot TMP/workbench.png``; the window image of each page
+(a plant's sub-tab; every page but the run log) is saved, losslessly recompressed, as
+``docs/screenshots/<plant>_<step>.png``.
 PNGs of plants that are no longer in the run are removed. Needs a Vulkan driver (software is
 enough: ``apt-get install mesa-vulkan-drivers libvulkan1``). Run it when the layout changes and
 commit the images; README.md links them.
@@ -54,6 +55,7 @@ def _record(work: Path, *, synthetic: bool, seed: int) -> Path:
     spec = importlib.util.spec_from_file_location("_viz_conftest", ROOT / "tests" / "viz" / "conftest.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     path = work / "synthetic" / "workbench.rrd"
     path.parent.mkdir(parents=True)

@@ -34,3 +34,8 @@ def test_cli_table_names_existing_commands():
     named = set(re.findall(r"^\| `sysid (\w+)", README.read_text(), re.M))
     assert named and named <= set(COMMANDS)
     assert {"run", "identify", "reduce", "estimate", "validate", "view"} <= named
+
+
+def test_every_linked_screenshot_exists():
+    links = re.findall(r"\((docs/screenshots/[^)]+\.png)\)", README.read_text())
+    assert links and all((README.parent / link).is_file() for link in links), links
