@@ -144,6 +144,22 @@ def test_why_15_hz_is_out_of_reach(car):
     # nearly the whole wheel motion, must track its reference to 0.065 %; at 1 Hz 5 % would do
     assert need[2] == pytest.approx(6.5e-4, rel=0.05)
     assert need[0] > 0.04
+    # the same in force terms: the actuator force the ideal emulation needs at 15 Hz,
+    # F_ref = [ms s^2 T + (bs s + ks)(T - 1)] z_u, may err by 0.1 |T| |ms s^2 + bs s + ks| / |F_ref|
+    # = 1.8 %; and that force is the oil's compressibility flow s F / (alpha A), 1.8 % of the
+    # displacement flow A s (T - 1) z_u that the valve must also deliver. A flow-gain error delta
+    # of the valve (sqrt(Ps - pL) moves by +/-20 % over the road's +/-4 MPa) errs the force by
+    # delta / 1.8 %, so feedback must cut it by |S| <= 1.8 % x 1.8 % / 0.2 = 1.6e-3 at 94 rad/s,
+    # a loop gain of about 600 behind the 154 rad/s spool pole
+    p = car.params
+    sk_ = s[2]
+    T = sk.ideal_transmissibility(car, [15.0])[0]
+    F_ref = p.ms * sk_**2 * T + (p.bs * sk_ + p.ks) * (T - 1)
+    force_tol = 0.1 * abs(T) * abs(p.ms * sk_**2 + p.bs * sk_ + p.ks) / abs(F_ref)
+    flow_share = abs(sk_ * F_ref / (p.alpha * p.A)) / abs(p.A * sk_ * (T - 1))
+    assert force_tol == pytest.approx(0.018, rel=0.02) and flow_share == pytest.approx(0.018, rel=0.02)
+    gain_swing = math.sqrt(1 + 4e6 / p.Ps) - 1
+    assert gain_swing > 0.17 and force_tol * flow_share / 0.2 < 2e-3
 
 
 @pytest.mark.xfail(strict=True, reason="not met: the emulation reaches 10 % to 1 Hz only (561 % at 15 Hz); see "
