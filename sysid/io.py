@@ -526,9 +526,9 @@ def read_csv(
             )
         if c not in cols:
             raise DataError(f"{p} has no column {c!r}; its columns are {', '.join(header)}")
-        if np.isnan(cols[c]).any():
-            k = int(np.argmax(np.isnan(cols[c])))
-            raise DataError(f"{p} column {c!r} has an empty or NaN value at data row {k + 1}")
+        if not np.all(np.isfinite(cols[c])):
+            k = int(np.argmax(~np.isfinite(cols[c])))
+            raise DataError(f"{p} column {c!r} has an empty, NaN or infinite value at data row {k + 1}")
     tname = next((h for h in header if h.lower() in ("t", "time")), None)
     t0 = 0.0
     if tname is not None and tname not in ins + outs:
@@ -822,5 +822,10 @@ def load_experiment(
     if ext in (".dat", ".txt"):
         return read_dat(p, inputs=inputs, outputs=outputs, dt=dt, samples=samples, units=units)
     if not p.exists():
+        if ext == "" and csv_path.is_file():
+            raise DataError(
+                f"{p} is not a dataset: {csv_path} has no sidecar {json_path.name}; give {csv_path} itself "
+                "(a plain CSV, with --inputs and --outputs)"
+            )
         raise DataError(f"{p} does not exist")
     raise FileFormatError(f"{p}: unknown file type {ext!r}; use a dataset, .csv, .mat, .npz or .dat file")

@@ -318,3 +318,14 @@ def test_small_cli_mends(capsys, tmp_path):
     # inputs near 1e160 overflowed the RMS used by the excitation check (order 0 reported)
     u = np.random.default_rng(0).standard_normal((2000, 1))
     assert _lti.excitation_order([1e160 * u], 8) == _lti.excitation_order([u], 8) == 8
+
+
+def test_plain_csv_messages_name_the_file_and_the_row(capsys, tmp_path):
+    (tmp_path / "inf.csv").write_text("t,u,y\n0,1,2\n0.1,inf,3\n0.2,3,4\n")
+    code, _, err = run(capsys, ["info", str(tmp_path / "inf.csv"), "--inputs", "u", "--outputs", "y"])
+    assert code == 2
+    _one_error(err, "inf.csv column 'u' has an empty, NaN or infinite value at data row 2")
+    _plain_csv(tmp_path / "plain.csv")
+    code, _, err = run(capsys, ["info", str(tmp_path / "plain"), "--inputs", "u", "--outputs", "y"])
+    assert code == 2
+    _one_error(err, "plain.csv has no sidecar plain.json; give")
