@@ -576,7 +576,8 @@ def _dt_from_vars(d: Mapping[str, Any], path: Path, dt: float | None = None) -> 
     for tname in ("t", "time"):
         if tname in d and np.asarray(d[tname]).size > 1:
             t = np.asarray(d[tname], dtype=np.float64).ravel()
-            return _check_time(t, dt, path), float(t[0])
+            step = _check_time(t, dt, path)  # a given dt must agree; then it is used as given
+            return (step if dt is None else float(dt)), float(t[0])
     for name, inv in (("Ts", False), ("dt", False), ("fs", True)):
         if name in d and np.asarray(d[name]).size == 1:
             v = float(np.asarray(d[name]).ravel()[0])
@@ -585,7 +586,7 @@ def _dt_from_vars(d: Mapping[str, Any], path: Path, dt: float | None = None) -> 
                 if dt is not None and abs(step - dt) > TIME_UNIFORMITY_RTOL * dt:
                     raise DataError(f"{path}: its {name} gives a sample time of {step:.6g} s, not dt={dt:g} s; "
                                     "leave --dt out")  # fmt: skip
-                return step, 0.0
+                return (step if dt is None else float(dt)), 0.0
     if dt is not None:
         return float(dt), 0.0
     raise OptionError(f"{path} holds no time vector or Ts/fs variable; give the sample time with --dt")

@@ -320,8 +320,9 @@ class IdentifiedModel:
         set_(self, "K", _mat("K", self.K, (nx, ny)))
         set_(self, "noise_cov", _mat("noise_cov", self.noise_cov, (ny, ny)))
         Sig = self.noise_cov
-        if ny and (not np.allclose(Sig, Sig.T, rtol=1e-8, atol=0.0) or np.min(np.linalg.eigvalsh(0.5 * (Sig + Sig.T)))
-                   < -1e-10 * max(float(np.max(np.abs(Sig))), np.finfo(float).tiny)):  # fmt: skip
+        scale = max(float(np.max(np.abs(Sig))), np.finfo(float).tiny) if ny else 1.0
+        if ny and (not np.allclose(Sig, Sig.T, rtol=0.0, atol=1e-8 * scale)
+                   or np.min(np.linalg.eigvalsh(0.5 * (Sig + Sig.T))) < -1e-10 * scale):  # fmt: skip
             raise DataError(
                 "noise_cov is not a covariance (it must be symmetric positive semidefinite); re-identify the "
                 "model or correct the matrix"

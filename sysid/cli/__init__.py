@@ -83,7 +83,8 @@ def _warning_printer() -> Callable[..., None]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the command line; return the exit status (0 ok, 1 a verdict failed, 2 bad input)."""
+    """Run the command line; return the exit status (0 ok, 1 a verdict failed, 2 bad input, 130
+    interrupted, 141 the reader of the output went away)."""
     parser = build_parser()
     old_show = warnings.showwarning
     warnings.showwarning = _warning_printer()
@@ -105,7 +106,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             # stdout goes to devnull so that the interpreter's final flush cannot fail again
             devnull = os.open(os.devnull, os.O_WRONLY)
             os.dup2(devnull, sys.stdout.fileno())
-            return 1
+            return 141  # 128 + SIGPIPE, as a shell reports a command its reader left
         except SysIdError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2

@@ -149,11 +149,13 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
             raise OutputExistsError(f"{final} exists; pass --force to replace it, or another --name")
         if not final.is_dir() or (not (final / "report.json").is_file() and any(final.iterdir())):
             raise OutputExistsError(f"{final} is not an earlier run's folder (no report.json); choose another --name")
-    # the run is written into a hidden staging folder and moved into place when it is complete:
-    # an interrupted or failing run leaves the previous one (and no half-written folder) behind
-    folder = out / f".{name}.partial"
+    # the run is written into a hidden staging folder of this process and moved into place when it
+    # is complete: an interrupted or failing run leaves the previous one (and no half-written
+    # folder) behind, and two runs of one name do not write into each other
+    _clear_stale_stages(out, name)
+    folder = out / f".{name}.partial-{os.getpid()}"
     if folder.exists():
-        shutil.rmtree(folder)  # an interrupted run's leftovers (the name is this run's own)
+        shutil.rmtree(folder)
     folder.mkdir(parents=True)
     t_start = time.perf_counter()
     tasks = [(pname, folder / pname, config.quick, config.seed) for pname in names]
@@ -215,17 +217,35 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
         summaries = {ctx.name: plant_markdown(ctx.name, report["plants"][ctx.name]) for ctx in runs}
         write_record(folder / "workbench.rrd", name, runs, summaries, log, overwrite=True)
         rrd = final / "workbench.rrd"
-    _move_into_place(folder, final)
+    _move_into_place(folder, final, config.force)
     return RunResult(folder=final, report=report, ok=not failures, record=rrd, failures=tuple(failures))
 
 
-def _move_into_place(stage: Path, final: Path) -> None:
+def _clear_stale_stages(out: Path, name: str) -> None:
+    """Remove the staging folders of runs of ``name`` whose process is gone (interrupted runs)."""
+    if not out.is_dir():
+        return
+    for stage in out.glob(f".{name}.partial-*"):
+        try:
+            pid = int(stage.name.rsplit("-", 1)[1])
+            os.kill(pid, 0)  # raises when no such process
+        except ProcessLookupError:
+            shutil.rmtree(stage, ignore_errors=True)
+        except (ValueError, PermissionError, OSError):
+            continue  # not ours to judge (a live process of another user, or a foreign name)
+
+
+def _move_into_place(stage: Path, final: Path, force: bool) -> None:
     """Replace ``final`` (an earlier run, with ``--force``) by the completed ``stage`` folder; the
     earlier run is removed only once the new one is in place."""
-    old = final.with_name(f".{final.name}.old")
+    old = final.with_name(f".{final.name}.old-{os.getpid()}")
     if old.exists():
         shutil.rmtree(old)
     if final.exists():
+        if not force:
+            raise OutputExistsError(
+                f"{final} was written by another run while this one ran; this run's results are in {stage}"
+            )
         final.rename(old)
     stage.rename(final)
     if old.exists():

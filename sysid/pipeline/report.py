@@ -139,7 +139,9 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
             white = ", ".join(f"{o}: {'white' if w else 'not white'}" for o, w in res["white"].items())
             lines += [f"Residuals of {res['model']} on the {res['record']} record (99 % level): {white}.", ""]
     red = p.get("reduction")
-    if red:
+    if red and "sp" not in red and isinstance(red.get("reason"), str):
+        lines += ["### Reduction", "", f"Not run: {red['reason']}", ""]
+    elif red:
         band = red.get("band_rad_s")
         note = ""
         if isinstance(band, int | float):

@@ -214,6 +214,10 @@ def test_a_model_saved_beside_its_plain_csv_leaves_the_csv_readable(capsys, tmp_
     code, _, err = run(capsys, ["compare", str(tmp_path / "train.json"), str(data), "--inputs", "u",
                                 "--outputs", "y"])  # fmt: skip
     assert code == 0, err
+    # the model beside the CSV is not an input of the next identify: --force replaces it
+    code, _, err = run(capsys, ["identify", str(data), "--inputs", "u", "--outputs", "y", "--method", "arx", "-o",
+                                str(tmp_path / "train.json"), "--force"])  # fmt: skip
+    assert code == 0, err
 
 
 def test_an_output_that_is_the_commands_input_is_refused_even_with_force(capsys, sine):
@@ -329,3 +333,20 @@ def test_plain_csv_messages_name_the_file_and_the_row(capsys, tmp_path):
     code, _, err = run(capsys, ["info", str(tmp_path / "plain"), "--inputs", "u", "--outputs", "y"])
     assert code == 2
     _one_error(err, "plain.csv has no sidecar plain.json; give")
+
+
+def test_a_given_dt_that_agrees_with_the_file_is_used_as_given(tmp_path):
+    from sysid.io import load_experiment
+
+    t = 1000.0 + np.arange(100) * 0.001
+    np.savez(tmp_path / "r.npz", t=t, u=np.sin(t), y=np.cos(t))
+    e = load_experiment(tmp_path / "r.npz", inputs="u", outputs="y", dt=0.001)
+    assert e.dt == 0.001 and e.t0 == 1000.0
+
+
+def test_a_tiny_asymmetry_of_noise_cov_is_rounding_not_an_error():
+    from sysid.models import IdentifiedModel, statespace
+
+    G = statespace(np.eye(2) * 0.5, np.ones((2, 1)), np.eye(2), np.zeros((2, 1)), 1.0)
+    m = IdentifiedModel(sys=G, noise_cov=[[1.0, 1e-12], [1.0000001e-12, 1.0]])
+    assert m.noise_cov[0, 1] == 1e-12

@@ -174,3 +174,26 @@ def test_a_run_that_stops_midway_leaves_the_previous_run_in_place(tmp_path, monk
                                 force=True, seed=3))  # fmt: skip
     assert r.folder == tmp_path / "r" and json.loads((r.folder / "report.json").read_text())["run"]["seed"] == 3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]  # the interrupted run's staging folder is gone
+
+
+def test_a_run_of_the_same_name_finished_meanwhile_is_not_overwritten(tmp_path, monkeypatch):
+    import sysid.pipeline as pl
+
+    real = pl.markdown_report
+
+    def another_run_finishes(*args, **kwargs):
+        (tmp_path / "r").mkdir()
+        (tmp_path / "r" / "report.json").write_text("{}")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pl, "markdown_report", another_run_finishes)
+    with pytest.raises(OutputExistsError, match="written by another run while this one ran"):
+        run_workbench(RunConfig(plants=("bicycle",), quick=True, out=tmp_path, name="r", jobs=1, record=False))
+    assert (tmp_path / "r" / "report.json").read_text() == "{}"
+
+
+def test_a_reduction_that_did_not_run_gives_its_reason():
+    from sysid.pipeline.report import plant_markdown
+
+    md = plant_markdown("bicycle", {"status": "ok", "reduction": {"available": False, "reason": "no split"}})
+    assert "### Reduction\n\nNot run: no split" in md
