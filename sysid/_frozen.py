@@ -1,10 +1,11 @@
 """Read-only arrays for the frozen result objects (DESIGN.md sec. 3: frozen all the way down).
 
 A ``frozen=True`` dataclass stops attribute assignment but not ``result.A[0, 0] = 0``; these
-helpers close that gap. :func:`lock_fields` is called from the results' ``__post_init__``; it
-locks the arrays the result was built from, so it is for arrays the library made (a result's own
-copies), not for arrays a caller passed in. :func:`frozen_statespace` copies a
-:class:`control.StateSpace` before locking it, since models usually come from the caller.
+helpers close that gap. :func:`lock_fields` is called from the results' ``__post_init__``: a
+writable array field is replaced by a read-only copy, so a result built from a caller's arrays
+(the result classes are public) never locks the caller's own arrays, and arrays that are already
+read-only are kept as they are. :func:`frozen_statespace` does the same for a
+:class:`control.StateSpace`.
 """
 
 from __future__ import annotations
@@ -29,10 +30,26 @@ def lock(value: Any) -> Any:
     return value
 
 
+def _read_only(value: Any) -> Any:
+    """``value`` with every writable ndarray in it (itself, or the items of a tuple or list)
+    replaced by a read-only copy; other values unchanged."""
+    if isinstance(value, np.ndarray):
+        if not value.flags.writeable:
+            return value
+        return lock(value.copy())
+    if isinstance(value, tuple | list) and any(isinstance(v, np.ndarray) for v in value):
+        return tuple(_read_only(v) for v in value)
+    return value
+
+
 def lock_fields(obj: Any) -> None:
-    """Lock every ndarray field of the dataclass instance ``obj`` (and arrays in tuple fields)."""
+    """Make every ndarray field of the frozen dataclass ``obj`` (and arrays in tuple fields)
+    read-only: a writable one is replaced by a read-only copy (see the module docstring)."""
     for f in dataclasses.fields(obj):
-        lock(getattr(obj, f.name))
+        v = getattr(obj, f.name)
+        new = _read_only(v)
+        if new is not v:
+            object.__setattr__(obj, f.name, new)
 
 
 def frozen_statespace(sys: control.StateSpace) -> control.StateSpace:

@@ -83,3 +83,18 @@ def test_reduction_and_design_model_are_read_only():
         _assert_read_only(r, ["lift", "restrict"])
     dm = design_model(control.c2d(G, 0.01), dt=0.01)
     _assert_read_only(dm, ["A", "B", "C", "D", "u0", "y0"])
+
+
+def test_a_result_built_from_the_callers_arrays_leaves_them_writable(record):
+    """The result classes are public: building one from your own arrays must not lock them."""
+    from sysid.metrics import CompareResult
+
+    fit = np.array([[90.0]])
+    yhat = np.zeros((10, 1))
+    c = CompareResult(yhat=(yhat,), fit=fit, nrmse=fit / 900, rmse=fit / 90, x0=np.zeros((1, 1)),
+                      pooled_fit=fit[0], pooled_rmse=fit[0] / 90, kstep=None, skip=0, output_names=("y",))  # fmt: skip
+    fit[0, 0] = 50.0
+    yhat[0, 0] = 1.0  # still the caller's to change
+    assert c.fit[0, 0] == 90.0 and c.yhat[0][0, 0] == 0.0
+    with pytest.raises(ValueError, match="read-only"):
+        c.fit[0, 0] = 1.0
