@@ -61,6 +61,7 @@ from numpy.typing import ArrayLike, NDArray
 from plants.base import Plant
 from plants.rig import Sensor
 from sysid._frozen import lock
+from sysid._lti import check_int
 from sysid.closedloop import _checks as chk
 from sysid.closedloop.controllers import Controller, Model, _sys_of, design_model
 from sysid.closedloop.runner import LoopRun, _check_law, simulate_plant
@@ -292,8 +293,7 @@ def skyhook_records(plant: Plant, *, seed: int = 0) -> list[Experiment]:
     from plants.standard import standard_experiment
 
     _car(plant)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise OptionError(f"seed={seed!r} must be an integer >= 0")
+    check_int("seed", seed, 0)
     return [standard_experiment(plant, "prbs", seed=seed), road_record(plant, seed=seed + 1)]
 
 

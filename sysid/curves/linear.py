@@ -29,6 +29,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from sysid._lti import check_int
 from sysid.curves._base import as_abscissa, check_flag, check_units
 from sysid.curves.leakage import LEAKAGE_UNITS, LaminarLeakage, OrificeLeakage, PolynomialLeakage, poly_powers
 from sysid.curves.result import CurveFit, bootstrap_summary, build_fit, covariance_from_jacobian
@@ -266,8 +267,7 @@ def fit_leakage(
     odd, zero_at_zero, monotone = (check_flag(n, v) for n, v in
                                    (("odd", odd), ("zero_at_zero", zero_at_zero), ("monotone", monotone)))  # fmt: skip
     units = check_units(units)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise OptionError(f"seed={seed!r} must be an integer >= 0")
+    check_int("seed", seed, 0)
     if bounds is not None and (not isinstance(bounds, Mapping) or not all(
         isinstance(b, tuple | list) and len(b) == 2 for b in bounds.values()
     )):

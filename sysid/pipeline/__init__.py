@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from plants import get_plant, plant_names
+from sysid._lti import check_int
 from sysid._version import __version__
 from sysid.data import thaw
 from sysid.errors import OptionError, OutputExistsError
@@ -133,8 +134,7 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
         raise OptionError(f"plant(s) {twice} named more than once; give each once")
-    if isinstance(config.seed, bool) or not isinstance(config.seed, int) or config.seed < 0:
-        raise OptionError(f"seed={config.seed!r} must be an integer >= 0")
+    check_int("seed", config.seed, 0)
     jobs = _jobs(config.jobs, len(names))  # checked before the run folder is made
     name = _default_name() if config.name is None else config.name
     if not name or "/" in name or name.startswith("."):
@@ -318,8 +318,7 @@ def _run_plant(task: tuple[str, Path, bool, int], progress: Callable[[str], None
 
 def _jobs(jobs: int, n_plants: int) -> int:
     """Worker processes: ``jobs`` if given (>= 1), else as many as cores, at most 2 and one per plant."""
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 0:
-        raise OptionError(f"jobs={jobs!r} must be an integer >= 0 (0: automatic)")
+    jobs = check_int("jobs", jobs, 0)  # 0: automatic
     if jobs == 0:
         jobs = min(2, os.cpu_count() or 1)
     return max(1, min(jobs, n_plants))
