@@ -29,6 +29,19 @@ def number(name: str, value: Any, *, lo: float = -math.inf, lo_open: bool = Fals
     return v
 
 
+def items(name: str, value: Any, what: str, *, n: int | None = None, min_len: int = 0) -> tuple[Any, ...]:
+    """The items of a sequence option (``n`` of them, or at least ``min_len``); a string, a
+    scalar or a wrong length is an :class:`OptionError` saying it must be ``what``."""
+    if (
+        isinstance(value, str)
+        or not isinstance(value, Sequence | np.ndarray)
+        or (n is not None and len(value) != n)
+        or len(value) < min_len
+    ):
+        raise OptionError(f"{name}={value!r} must be {what}")
+    return tuple(value)
+
+
 def choice(name: str, value: Any, options: Sequence[str]) -> str:
     """``value`` among ``options``; :class:`OptionError` listing them otherwise."""
     if value not in options:

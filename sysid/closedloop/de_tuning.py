@@ -71,8 +71,7 @@ def pressure_levels(plant: Plant, pressures: Sequence[float], *, theta: float) -
     if getattr(plant, "name", None) != "swashplate_pump":
         raise OptionError(f"pressure levels are the swashplate pump's; got {getattr(plant, 'name', plant)!r}")
     th = chk.number("theta", theta, lo=0.0, lo_open=True)
-    if isinstance(pressures, str) or not isinstance(pressures, Sequence | np.ndarray) or len(pressures) == 0:
-        raise OptionError(f"pressures={pressures!r} must be a non-empty sequence of pressures [Pa]")
+    chk.items("pressures", pressures, "a non-empty sequence of pressures [Pa]", min_len=1)
     pp = plant.params
     q = plant.derived()["K_D"] * pp.omega_p * math.tan(th)  # type: ignore[attr-defined]
     lo, hi = plant.inputs[plant.index("input", "A_o")].limits
@@ -267,11 +266,10 @@ def tune_pid_de(
         h = dm.dt
         box = ((math.log10(0.3 * K0), math.log10(30.0 * K0)), (math.log10(2 * h), 0.0), (math.log10(h / 10), -1.0))
     else:
-        if isinstance(bounds, str) or not isinstance(bounds, Sequence | np.ndarray) or len(bounds) != 3 or not all(
-            isinstance(b, Sequence | np.ndarray) and not isinstance(b, str) and len(b) == 2 for b in bounds
-        ):
-            raise OptionError("bounds must be three (low, high) pairs with low < high: log10 of Kp, Ti, Td")
-        box = tuple((chk.number("bound", a), chk.number("bound", b)) for a, b in bounds)
+        what = "three (low, high) pairs with low < high: log10 of Kp, Ti, Td"
+        pairs = [chk.items(f"bounds[{k}]", b, f"a (low, high) pair (bounds are {what})", n=2)
+                 for k, b in enumerate(chk.items("bounds", bounds, what, n=3))]  # fmt: skip
+        box = tuple((chk.number("bound", a), chk.number("bound", b)) for a, b in pairs)
         if any(a >= b for a, b in box):
             raise OptionError("bounds must be three (low, high) pairs with low < high: log10 of Kp, Ti, Td")
     # the step's start states, before the search (an infeasible start would surface from inside it)

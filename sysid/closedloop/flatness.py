@@ -125,9 +125,8 @@ class Trajectory:
                 "shorten the transition or hold each level longer"
             )
         if self.sine is not None:
-            if isinstance(self.sine, str) or not isinstance(self.sine, Sequence | np.ndarray) or len(self.sine) != 2:
-                raise OptionError(f"sine={self.sine!r} must be a pair (amplitude, frequency [Hz])")
-            a, f = (chk.number("sine amplitude", self.sine[0], lo=0.0), chk.number("sine frequency", self.sine[1]))
+            amp, freq = chk.items("sine", self.sine, "a pair (amplitude, frequency [Hz])", n=2)
+            a, f = (chk.number("sine amplitude", amp, lo=0.0), chk.number("sine frequency", freq))
             if f <= 0:
                 raise OptionError(f"sine frequency {f!r} must be > 0 Hz")
             object.__setattr__(self, "sine", (a, f))
@@ -142,9 +141,7 @@ class Trajectory:
     ) -> Trajectory:
         """Hold ``start`` for ``hold`` seconds, then move to each of ``levels`` in turn, ``hold`` apart."""
         hold = chk.number("hold", hold, lo=0.0, lo_open=True)
-        if isinstance(levels, str) or not isinstance(levels, Sequence | np.ndarray):
-            raise OptionError(f"levels={levels!r} must be a sequence of levels [output unit]")
-        lv = tuple(chk.number("level", v) for v in levels)
+        lv = tuple(chk.number("level", v) for v in chk.items("levels", levels, "a sequence of levels [output unit]"))
         times = tuple(hold * (k + 1) for k in range(len(lv)))
         return cls(start, times, lv, transition, hold * (len(lv) + 1) if duration is None else duration)
 

@@ -414,10 +414,9 @@ def skyhook_controller(
     if velocity is None:
         Kv, a = velocity_source(model)
     else:
-        if isinstance(velocity, str) or not isinstance(velocity, Sequence | np.ndarray) or len(velocity) != 2:
-            raise OptionError(f"velocity={velocity!r} must be a pair (Kv, a): (m/s)/A and the spool pole [rad/s]")
-        Kv = chk.number("velocity Kv", velocity[0], lo=0.0, lo_open=True)
-        a = chk.number("velocity spool pole a", velocity[1], lo=0.0, lo_open=True)
+        kv, pole = chk.items("velocity", velocity, "a pair (Kv, a): (m/s)/A and the spool pole [rad/s]", n=2)
+        Kv = chk.number("velocity Kv", kv, lo=0.0, lo_open=True)
+        a = chk.number("velocity spool pole a", pole, lo=0.0, lo_open=True)
     G = _gref(plant, zeta, lk)
     Kref, Kd_, KF = _paths(gains, Kv, a, p.A)
     K = control.tf([[Kd_.num[0][0], (Kref * G).num[0][0], KF.num[0][0]]],
@@ -514,9 +513,8 @@ def _grid(grid: Mapping[str, Sequence[float]] | None) -> dict[str, tuple[float, 
         raise OptionError(f"unknown grid key(s) {unknown}; the grid has {', '.join(GRID)}")
     out = dict(GRID)
     for k, v in grid.items():
-        if isinstance(v, str) or not isinstance(v, Sequence | np.ndarray) or len(v) == 0:
-            raise OptionError(f"grid[{k!r}]={v!r} must be a non-empty sequence of numbers")
-        out[k] = tuple(chk.number(f"grid {k}", x, lo=0.0) for x in v)
+        vals = chk.items(f"grid[{k!r}]", v, "a non-empty sequence of numbers", min_len=1)
+        out[k] = tuple(chk.number(f"grid {k}", x, lo=0.0) for x in vals)
     return out
 
 
