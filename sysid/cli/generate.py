@@ -6,11 +6,10 @@ import argparse
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
 from plants import get_plant
 from plants.base import Plant
 from plants.rig import SIGNALS, Excitation, RigDefaults, Sensor, excitation_signal, experiment, rig_test_method
+from sysid._lti import constant_channels
 from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, progress, seed
 from sysid.errors import OptionError
 from sysid.io import dataset_paths, write_dataset
@@ -87,13 +86,6 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
         freqs = tuple(parse_floats(args.freq, "--freq"))
     elif signal in ("sine", "chirp"):
         raise OptionError(f"a {signal} needs --freq ({'F1[,F2,...]' if signal == 'sine' else 'F0,F1'} in Hz)")
-    duration = args.duration if args.duration is not None else rd.duration
-    dt = args.dt if args.dt is not None else rd.dt
-    if round(duration / dt) > MAX_SAMPLES:
-        raise OptionError(
-            f"{duration:g} s at dt={dt:g} s is {round(duration / dt):,} samples, more than the {MAX_SAMPLES:,} a "
-            "record may hold (about 1.6 kB of memory each while simulating); shorten --duration or raise --dt"
-        )
     exc = Excitation(
         kind=signal,
         duration=args.duration if args.duration is not None else rd.duration,
@@ -107,6 +99,11 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
         order=rd.order,
         seed=args.seed,
     )
+    if exc.N > MAX_SAMPLES:
+        raise OptionError(
+            f"{exc.duration:g} s at dt={exc.dt:g} s is {exc.N:,} samples, more than the {MAX_SAMPLES:,} a record "
+            "may hold (about 1.6 kB of memory each while simulating); shorten --duration or raise --dt"
+        )
     sensors = dict(rd.sensors)
     if args.ideal_sensors:
         sensors = {}
@@ -136,7 +133,8 @@ def run(args: argparse.Namespace) -> int:
         plant, exc, sensors, rd = build(args)
         u0 = rd.operating_input(plant) if rd.u0 else None
         U = excitation_signal(plant, exc, u0)  # amplitude and input-limit errors before any progress line
-        flat = [n for n in exc.amplitude if exc.amplitude[n] > 0 and np.ptp(U[:, plant.index("input", n)]) == 0.0]
+        excited = [n for n in exc.amplitude if exc.amplitude[n] > 0]
+        flat = [excited[j] for j in constant_channels([U[:, [plant.index("input", n) for n in excited]]])]
         if flat:
             raise OptionError(
                 f"the {exc.kind} leaves {', '.join(flat)} constant over the {exc.N} samples (a clock or hold as "

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from sysid import signals
+from sysid._lti import constant_channels
 from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, seed
 from sysid.data import Experiment
 from sysid.errors import OptionError
@@ -74,9 +73,7 @@ def make_signal(args: argparse.Namespace):
     if given:
         o = given[0]
         raise OptionError(f"--{o.replace('_', '-')} applies to {' and '.join(OWN[o])}, not to a {kind}; leave it out")
-    for o, v in DEFAULTS.items():
-        if getattr(args, o) is None:
-            setattr(args, o, v)
+    args = argparse.Namespace(**{**vars(args), **{o: v for o, v in DEFAULTS.items() if getattr(args, o) is None}})
     lo, hi = parse_floats(args.levels, "--levels", 2)
     band = tuple(parse_floats(args.band, "--band", 2)) if args.band else None
     N, nu = args.n, args.nu
@@ -120,7 +117,7 @@ def make_signal(args: argparse.Namespace):
         x = signals.chirp(N, args.dt, args.f0, args.f1, method=args.method, amplitude=(hi - lo) / 2,
                           offset=(hi + lo) / 2)
         settings.update(f0=args.f0, f1=args.f1, method=args.method, levels=[lo, hi])
-    flat = [j for j in range(x.shape[1]) if np.ptp(x[:, j]) == 0.0]
+    flat = constant_channels([x])
     if flat:
         raise OptionError(
             f"the {kind} is constant over its {N} samples (channel {flat[0]}: a clock or hold longer than the "
