@@ -49,6 +49,7 @@ from numba import float64, int64, njit
 from numpy.typing import ArrayLike, NDArray
 
 from estimators.consistency import ConsistencyTest, from_statistic, nees_test, warn_if_inconsistent
+from sysid._frozen import lock
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
 from sysid.models import IdentifiedModel, balance
@@ -199,12 +200,6 @@ def _writable(a: ArrayLike) -> Array:
     return np.array(a, dtype=np.float64, order="C", copy=True)
 
 
-def _readonly(*arrays: Array) -> None:
-    for a in arrays:
-        if a is not None:
-            a.setflags(write=False)
-
-
 # ---------------------------------------------------------------------------------------------
 # the model
 # ---------------------------------------------------------------------------------------------
@@ -323,7 +318,7 @@ class LinearGaussianModel:
         sn = _names("state", self.state_names, nx, "x")
         un = _names("input", self.input_names, nu, "u")
         yn = _names("output", self.output_names, ny, "y")
-        _readonly(A, B, C, D, Q, R, S, J, A_dec, Qd, x0, u0, y0)
+        lock((A, B, C, D, Q, R, S, J, A_dec, Qd, x0, u0, y0))
         for k, v in (
             ("A", A),
             ("B", B),
@@ -1197,7 +1192,7 @@ def _finish(
             ) from None
         nees_arr = ne.statistic
         warn_if_inconsistent(ne, what=what)
-    _readonly(run.xf, run.Pf, run.xp, run.Pp, run.E, run.S, run.nis)
+    lock((run.xf, run.Pf, run.xp, run.Pp, run.E, run.S, run.nis))
     return FilterResult(
         kind=kind,
         backend=backend,
@@ -1523,7 +1518,7 @@ def rts_smoother(result: FilterResult, model: LinearGaussianModel | IdentifiedMo
         xs,
         Ps,
     )
-    _readonly(xs, Ps)
+    lock((xs, Ps))
     return dataclasses.replace(result, x_smooth=xs, P_smooth=Ps)
 
 

@@ -84,7 +84,6 @@ from estimators.kalman import (
     _joseph_workspace,
     _names,
     _propagate_cov,
-    _readonly,
     _rts_kernel,
     _Run,
     _signals,
@@ -92,6 +91,7 @@ from estimators.kalman import (
     _vector,
     _writable,
 )
+from sysid._frozen import lock
 from sysid.data import Experiment
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
 
@@ -256,7 +256,7 @@ class NonlinearModel:
                 raise DimensionError(f"measured has {len(meas)} indices but ny={ny}")
             if len(set(meas)) != len(meas) or any(not 0 <= i < nh for i in meas):
                 raise DataError(f"measured={list(meas)} must be distinct indices into h's {nh} outputs (0 .. {nh - 1})")
-        _readonly(p, scale, Q, R, Qu, uscale)
+        lock((p, scale, Q, R, Qu, uscale))
         fns = [v for v in (self.f, self.h, self.f_jacobian, self.h_jacobian, self.f_input_jacobian) if v is not None]
         for k, v in (
             ("nx", nx),
@@ -849,7 +849,7 @@ def _smooth(res: FilterResult, C: Array) -> FilterResult:
         xs,
         Ps,
     )
-    _readonly(xs, Ps)
+    lock((xs, Ps))
     return dataclasses.replace(res, x_smooth=xs, P_smooth=Ps)
 
 

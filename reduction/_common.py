@@ -13,7 +13,7 @@ import control
 import numpy as np
 from numpy.typing import NDArray
 
-from sysid._frozen import frozen_statespace, lock_fields
+from sysid._frozen import frozen_statespace, lock_fields, readonly
 from sysid.errors import DataError, DimensionError, OptionError
 from sysid.models import statespace
 
@@ -39,13 +39,6 @@ Array = NDArray[np.float64]
 #: |p| < 1 - STABILITY_TOL (discrete). Computed eigenvalues carry errors of order eps * ||A||
 #: (balanced); 1e-9 stays far above that and far below any physical damping of interest.
 STABILITY_TOL = 1e-9
-
-
-def readonly(a: Any, dtype: type = np.float64) -> NDArray[Any]:
-    """A read-only copy (results are frozen all the way down)."""
-    arr = np.array(a, dtype=dtype, copy=True)
-    arr.setflags(write=False)
-    return arr
 
 
 def check_statespace(sys: Any, what: str = "sys") -> control.StateSpace:

@@ -17,7 +17,7 @@ from typing import Any
 import control
 import numpy as np
 
-__all__ = ["lock", "lock_fields", "frozen_statespace"]
+__all__ = ["lock", "readonly", "lock_fields", "frozen_statespace"]
 
 
 def lock(value: Any) -> Any:
@@ -30,13 +30,18 @@ def lock(value: Any) -> Any:
     return value
 
 
+def readonly(a: Any, dtype: Any = np.float64) -> np.ndarray:
+    """A read-only copy of ``a`` as ``dtype``."""
+    return lock(np.array(a, dtype=dtype, copy=True))
+
+
 def _read_only(value: Any) -> Any:
     """``value`` with every writable ndarray in it (itself, or the items of a tuple or list)
     replaced by a read-only copy; other values unchanged."""
     if isinstance(value, np.ndarray):
         if not value.flags.writeable:
             return value
-        return lock(value.copy())
+        return readonly(value, value.dtype)
     if isinstance(value, tuple | list) and any(isinstance(v, np.ndarray) for v in value):
         return tuple(_read_only(v) for v in value)
     return value
