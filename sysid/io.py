@@ -62,6 +62,7 @@ __all__ = [
     "read_npz",
     "load_arrays",
     "load_experiment",
+    "is_sidecar",
     "parse_csv_table",
     "to_jsonable",
     "write_json",
@@ -744,7 +745,7 @@ def read_dat(
     return _finish(cols, names_in, names_out, float(dt), 0.0, samples, p, units, {"source_format": "dat"})
 
 
-def _is_sidecar(json_path: Path) -> bool:
+def is_sidecar(json_path: Path) -> bool:
     """Whether ``json_path`` is a dataset sidecar: a model saved as ``NAME.json`` beside a plain
     ``NAME.csv`` (``sysid identify NAME.csv -o NAME.json``) leaves the CSV a plain CSV."""
     if not json_path.is_file():
@@ -795,7 +796,7 @@ def load_experiment(
     p = Path(path)
     ext = p.suffix.lower()
     csv_path, json_path = dataset_paths(p)
-    if ext == ".json" or (ext in (".csv", "") and _is_sidecar(json_path)):
+    if ext == ".json" or (ext in (".csv", "") and is_sidecar(json_path)):
         exp = read_dataset(p)
         if dt is not None and abs(dt - exp.dt) > 1e-12 * exp.dt:
             raise OptionError(f"{p} is a dataset with dt={exp.dt:g} s; --dt {dt:g} contradicts it (leave it out)")

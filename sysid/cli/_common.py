@@ -10,7 +10,7 @@ from typing import Any
 
 from sysid.data import Experiment
 from sysid.errors import DataError, OptionError, OutputExistsError
-from sysid.io import _is_sidecar, dataset_paths, dumps_json, load_experiment, parse_sample_range
+from sysid.io import dataset_paths, dumps_json, is_sidecar, load_experiment, parse_sample_range
 
 __all__ = [
     "add_data_args",
@@ -111,7 +111,7 @@ def _input_files(args: argparse.Namespace | None) -> set[Path]:
             if name in ("data", "val"):  # a dataset NAME is its CSV and its sidecar (not a model beside it)
                 csv_path, json_path = dataset_paths(Path(v))
                 out.update(q.resolve() for q in (csv_path,) if q.exists())
-                if _is_sidecar(json_path):
+                if is_sidecar(json_path):
                     out.add(json_path.resolve())
     return out
 
