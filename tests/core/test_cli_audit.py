@@ -182,16 +182,23 @@ def _plain_csv(path, header="t,u,y", n=300):
 
 
 def test_a_closed_output_pipe_ends_quietly():
+    """The reader of stdout is gone before the command writes (as after `| head -1` on long
+    output): one quiet exit with 141, no BrokenPipeError traceback. The read end is closed
+    before the child starts, so its first write fails whatever the output's size (a pipe that
+    is still open takes the few kB of these tables without complaint)."""
+    import os
     import subprocess
     import sys
 
-    proc = subprocess.Popen([sys.executable, "-m", "sysid", "plants", "vapor_compression", "--linearize"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
-    proc.stdout.readline()
-    proc.stdout.close()  # as `| head -1` does
-    err = proc.stderr.read().decode()
-    proc.wait(timeout=120)
-    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    r, w = os.pipe()
+    os.close(r)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "sysid", "plants", "vapor_compression", "--linearize"],
+                              stdout=w, stderr=subprocess.PIPE, timeout=120)  # fmt: skip
+    finally:
+        os.close(w)
+    err = proc.stderr.decode()
+    assert proc.returncode == 141 and "Traceback" not in err and "BrokenPipe" not in err, (proc.returncode, err)
 
 
 def test_duplicate_and_numeric_headers_are_refused(capsys, tmp_path):
