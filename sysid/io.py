@@ -54,6 +54,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_many",
     "dataset_paths",
+    "file_in_the_way",
     "write_dataset",
     "read_dataset",
     "read_csv",
@@ -201,6 +202,13 @@ def read_json(path: str | os.PathLike[str], *, what: str = "JSON file") -> dict[
 # --------------------------------------------------------------------------------------------
 # the dataset format
 # --------------------------------------------------------------------------------------------
+def file_in_the_way(folder: str | os.PathLike[str]) -> Path | None:
+    """The first of ``folder`` and its parents that exists but is not a folder (so ``folder``
+    cannot be created), or None."""
+    p = Path(folder)
+    return next((q for q in (p, *p.parents) if q.exists() and not q.is_dir()), None)
+
+
 def dataset_paths(path: str | os.PathLike[str]) -> tuple[Path, Path]:
     """``(NAME.csv, NAME.json)`` for ``NAME``, ``NAME.csv`` or ``NAME.json``."""
     p = Path(path)

@@ -12,7 +12,7 @@ from plants import get_plant
 from plants.standard import standard_experiment, standard_records
 from sysid.cli._common import Formatter, check_output, emit_json, progress
 from sysid.errors import DataError, FileFormatError, OptionError
-from sysid.io import dumps_json, read_json, write_dataset, write_json
+from sysid.io import dumps_json, file_in_the_way, read_json, write_dataset, write_json
 
 EXAMPLE = """examples:
   sysid datasets --check              # the files, and a fresh regeneration, against datasets/MANIFEST.json
@@ -148,11 +148,9 @@ def run(args: argparse.Namespace) -> int:
         check_output(man_path, args.force, *(out / f for f in sorted(mine)))
     else:
         # a new folder, as sysid run --out makes one; a file on the way there is refused first
-        parent = out.parent
-        while not parent.exists():
-            parent = parent.parent
-        if not parent.is_dir():
-            raise OptionError(f"--out {args.out}: {parent} is a file, not a folder; give another --out")
+        blocking = file_in_the_way(out.parent)
+        if blocking is not None:
+            raise OptionError(f"--out {args.out}: {blocking} is a file, not a folder; give another --out")
         try:
             out.mkdir(parents=True)
         except OSError as exc:

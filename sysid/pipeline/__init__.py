@@ -44,7 +44,7 @@ from sysid._lti import check_int
 from sysid._version import __version__
 from sysid.data import thaw
 from sysid.errors import OptionError, OutputExistsError
-from sysid.io import atomic_write, dumps_json
+from sysid.io import atomic_write, dumps_json, file_in_the_way
 from sysid.pipeline.closed_loop import run_closed_loop
 from sysid.pipeline.context import PlantRun
 from sysid.pipeline.curves import run_curves
@@ -140,7 +140,7 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     if not name or "/" in name or name.startswith("."):
         raise OptionError(f"run name {name!r} must be a plain folder name")
     out = Path(config.out)
-    blocking = next((q for q in (out, *out.parents) if q.exists() and not q.is_dir()), None)
+    blocking = file_in_the_way(out)
     if blocking is not None:
         raise OptionError(f"--out {out}: {blocking} is a file, not a folder; give a folder for the runs")
     final = out / name
