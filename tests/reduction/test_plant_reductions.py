@@ -165,6 +165,55 @@ def test_vcc_no_five_state_physical_split_meets_the_papers_bounds(vcc):
                 met.append((drop, m))
     assert met == [] and refused == [(s, "invariant") for s in reds["SP6"].reduction.kept]
 
+def test_vcc_five_states_meet_the_papers_bounds_but_not_sp5_stars(vcc):
+    """Five states are enough for the bounds when they need not be physical, but not SP5*'s five.
+
+    Balanced residualisation to five states (combinations of all eleven) meets both bounds on the
+    compressor step: measured 5.0, 1.2, 3.0, 6.2 and 10.2 % on SH, Pe, Pc, T_air_e and T_air_c.
+    On SP5*'s physical states (Le1 and four walls), the manifold need not be a slow one either. The
+    test tries every affine invariant manifold of five of the nine slowest modes (26 sets closed
+    under conjugation), each exact for its modes and at steady state. None meets the bounds. The
+    nearest miss drops the slowest mode (-0.039 1/s) and errs 3.9, 2.3, 18.6, 1.5 and 39 %, so it
+    misses the 20 % bound by 1.95x. Choosing other modes does not rescue SP5*: five states can meet
+    the bounds, but not these five.
+    """
+    import itertools
+
+    p, op, reds, _ = vcc
+    j = p.input_names.index("N")
+    k = p.output_names.index("Pe")
+    bt = reduce_plant(p, method="bt-dc", order=5, op=op)
+    e_bt = step_errors_after_the_step(compare(bt.full, bt.sys, t_final=300.0, n_samples=301), j)
+    assert e_bt[k] < 2.0 and np.all(e_bt < 11.0), e_bt  # measured Pe 1.2 %, worst 10.2 %
+
+    full = reds["SP6"].full
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (full.A, full.B, full.C, full.D))
+    names = list(full.state_labels)
+    S = [names.index(s) for s in reds["SP5*"].sys.state_labels]
+    Z = [i for i in range(len(names)) if i not in S]
+    lam, V = np.linalg.eig(A)
+    order = np.argsort(np.abs(lam))[:9]
+    xbar = -np.linalg.solve(A, B)  # the equilibrium per unit input
+    worst = []
+    for sel in itertools.combinations(order, 5):
+        ls = lam[list(sel)]
+        if not all(np.min(np.abs(ls - np.conj(v))) < 1e-12 * abs(v) for v in ls):
+            continue  # a set that splits a complex pair has no real invariant subspace
+        W = np.hstack([V[:, list(sel)].real, V[:, list(sel)].imag])
+        W = np.linalg.svd(W, full_matrices=False)[0][:, :5]  # a real basis of the modes' span
+        KA = W[Z] @ np.linalg.inv(W[S])  # the subspace as a graph over the kept states
+        KB = xbar[Z] - KA @ xbar[S]  # through the equilibrium for every constant input
+        A12 = A[np.ix_(S, Z)]
+        red = control.ss(A[np.ix_(S, S)] + A12 @ KA, B[S] + A12 @ KB, C[:, S] + C[:, Z] @ KA, D + C[:, Z] @ KB)
+        # exact for its modes: the reduced poles are the chosen ones
+        np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(np.asarray(red.A))), np.sort_complex(ls),
+                                   rtol=1e-8)  # fmt: skip
+        red = control.ss(red.A, red.B, red.C, red.D, inputs=full.input_labels, outputs=full.output_labels)
+        e = step_errors_after_the_step(compare(full, red, t_final=300.0, n_samples=301), j)
+        worst.append(max(e[k] / 10.0, float(np.max(e)) / 20.0))  # above 1: a bound is missed
+    assert len(worst) >= 20 and min(worst) > 1.5, sorted(worst)[:3]  # measured: the best misses by 1.95x
+
+
 
 def test_vcc_why_the_walls_only_split_fails(vcc):
     """With Le1 quasi-steady, the evaporator's liquid inventory has no memory: a compressor step makes
