@@ -885,6 +885,7 @@ class Plant(ABC):
                 "clock": dict(rd.clock) if isinstance(rd.clock, Mapping) else rd.clock,
                 "order": rd.order,
                 "validation_duration": rd.validation_duration,
+                "centering": {k: list(v) for k, v in rd.centering.items()},
             }
         if linearize:
             op = self.operating_point()

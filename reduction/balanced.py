@@ -48,6 +48,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -59,11 +60,13 @@ from numpy.typing import ArrayLike, NDArray
 from reduction._common import (
     STABILITY_TOL,
     Reduction,
+    channel_scales,
     check_statespace,
     is_discrete,
     readonly,
     rebuild,
     stable_mask,
+    weighted,
 )
 from sysid.errors import DimensionError, OptionError, SolverError
 from sysid.models import balance, scale_states, state_scaling, statespace
@@ -467,6 +470,8 @@ def balanced_reduction(
     *,
     method: Literal["truncate", "residualize"] = "truncate",
     unstable: Literal["error", "keep"] = "error",
+    input_scales: ArrayLike | None = None,
+    output_scales: ArrayLike | None = None,
 ) -> Reduction:
     """Balanced truncation or balanced residualisation to a given order.
 
@@ -486,6 +491,14 @@ def balanced_reduction(
         A model with poles on or beyond the stability boundary (integrators included):
         ``"error"`` refuses it; ``"keep"`` reduces the stable part of ``G = G_s + G_u``
         (:func:`stable_unstable_split`) and keeps ``G_u`` unchanged.
+    input_scales, output_scales : array_like, optional
+        Typical variations ``u_s`` (nu,) and ``y_s`` (ny,) of the channels, in their units
+        (default 1). Hankel singular values depend on the units of the inputs and outputs:
+        balanced in physical units, a pressure in Pa outweighs a temperature in K by orders of
+        magnitude, and the outputs in small units are all but dropped. With scales, the model
+        balanced is ``W_y G W_u = diag(1/y_s) G diag(u_s)`` (constant frequency weights); the
+        reduced model is returned in the physical units, and ``hsv`` and ``error_bound`` are
+        those of the scaled model.
 
     Returns
     -------
@@ -493,7 +506,8 @@ def balanced_reduction(
         ``sys`` with states ``"bt1".."bt{order - nu}"`` (balanced, by decreasing Hankel singular
         value) followed by ``"btu1".."btu{nu}"`` (unstable modes), the model's input and output
         names and ``dt``; ``hsv`` of the stable part; ``error_bound = 2 * sum(hsv[order - nu:])``
-        bounds ``||G - Gr||_inf`` (both methods, continuous and discrete).
+        bounds ``||W_y (G - Gr) W_u||_inf`` (both methods, continuous and discrete; ``W = I``
+        without scales).
     """
     sys = check_statespace(sys)
     if method not in ("truncate", "residualize"):
@@ -506,6 +520,17 @@ def balanced_reduction(
     if sys.ninputs == 0 or sys.noutputs == 0:
         raise OptionError("balanced reduction needs at least one input and one output")
     discrete = is_discrete(sys)
+    us = channel_scales("input_scales", input_scales, int(sys.ninputs))
+    ys = channel_scales("output_scales", output_scales, int(sys.noutputs))
+    if input_scales is not None or output_scales is not None:
+        # balance W_y G W_u, then return diag(y_s) Gr diag(1/u_s): the state basis is unchanged
+        red = balanced_reduction(weighted(sys, us, ys), order, method=method, unstable=unstable)
+        phys = weighted(red.sys, 1.0 / us, 1.0 / ys)
+        return dataclasses.replace(
+            red,
+            sys=rebuild(sys, phys.A, phys.B, phys.C, phys.D, red.kept, suffix=f"{red.method}{order}"),
+            lift_u=readonly(np.asarray(red.lift_u) / us[None, :]),  # x = lift xi + lift_u u_scaled
+        )
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     if unstable == "error":
         _require_stable(A, discrete, "balanced reduction")

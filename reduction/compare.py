@@ -41,7 +41,16 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from reduction._common import check_statespace, is_discrete, mode_rates, readonly, sample_time, stable_mask
+from reduction._common import (
+    channel_scales,
+    check_statespace,
+    is_discrete,
+    mode_rates,
+    readonly,
+    sample_time,
+    stable_mask,
+    weighted,
+)
 from sysid.errors import DimensionError, OptionError, SolverError
 from sysid.models import scale_states, state_scaling
 from sysid.signals import prbs
@@ -399,6 +408,8 @@ class Comparison:
         Frequency [rad/s] up to which ``rel_error < rel_tol``: the first crossing on the grid,
         interpolated in ``log w``; ``inf`` when it never crosses on the grid, 0 when it starts
         above.
+    input_scales, output_scales : ndarray, shape (nu,), (ny,)
+        The channel scales the models were compared in (ones: their own units).
     """
 
     input_names: tuple[str, ...]
@@ -429,6 +440,8 @@ class Comparison:
     peak_rel_error_omega: float
     rel_tol: float
     bandwidth: float
+    input_scales: Array
+    output_scales: Array
 
     def max_rel_error(self, w_max: float, w_min: float = 0.0) -> float:
         """Largest relative frequency-response error on the grid for ``w_min <= w <= w_max`` [rad/s]."""
@@ -476,6 +489,10 @@ class Comparison:
                 "peak_rel_error_omega": self.peak_rel_error_omega,
                 "rel_tol": self.rel_tol,
                 "bandwidth": self.bandwidth,
+            },
+            "scales": {
+                "inputs": {n: float(v) for n, v in zip(self.input_names, self.input_scales, strict=True)},
+                "outputs": {n: float(v) for n, v in zip(self.output_names, self.output_scales, strict=True)},
             },
         }
 
@@ -530,6 +547,8 @@ def compare(
     omega: Sequence[float] | None = None,
     n_freq: int = 400,
     rel_tol: float = 0.1,
+    input_scales: ArrayLike | None = None,
+    output_scales: ArrayLike | None = None,
 ) -> Comparison:
     """Compare a reduced model with the full one in time and frequency.
 
@@ -554,10 +573,18 @@ def compare(
     n_freq : int
     rel_tol : float
         Relative-error threshold of the bandwidth figure.
+    input_scales, output_scales : array_like, optional
+        Typical variations of the channels, in their units (default 1). Both models are then
+        compared as ``diag(1/y_s) G diag(u_s)``: steps and PRBS of one typical variation of each
+        input, and the frequency-domain figures (``rel_error``, the H-infinity norms, the
+        bandwidth) with every output in its typical scale, so that no output counts by its unit
+        (``sigma_max`` of a model in Pa and K is the pressure's alone). The errors in % of the
+        range and the NRMSE are per channel and do not depend on the scales.
 
     Returns
     -------
     Comparison
+        In the scaled units when scales are given (``input_scales``, ``output_scales``).
     """
     full = check_statespace(full, "full")
     if not isinstance(reduced, control.StateSpace):
@@ -572,6 +599,10 @@ def compare(
         )
     if is_discrete(full) != is_discrete(reduced) or sample_time(full) != sample_time(reduced):
         raise DimensionError(f"the models have different sample times (dt {full.dt} and {reduced.dt})")
+    us = channel_scales("input_scales", input_scales, int(full.ninputs))
+    ys = channel_scales("output_scales", output_scales, int(full.noutputs))
+    if input_scales is not None or output_scales is not None:
+        full, reduced = weighted(full, us, ys), weighted(reduced, us, ys)
     for name, v, lo in (("n_samples", n_samples, 10), ("prbs_bits", prbs_bits, 2), ("n_freq", n_freq, 3)):
         if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < lo:
             raise OptionError(f"{name}={v!r} must be an integer >= {lo}")
@@ -674,4 +705,6 @@ def compare(
         peak_rel_error_omega=float(w[jp]),
         rel_tol=float(rel_tol),
         bandwidth=bw,
+        input_scales=readonly(us),
+        output_scales=readonly(ys),
     )

@@ -283,6 +283,7 @@ def reduce_plant(
     dt: float | None = None,
     unstable: Literal["error", "keep"] = "error",
     manifold: Manifold = "quasi-steady",
+    scaled: bool = True,
 ) -> PlantReduction:
     """Linearise a plant at an operating point and reduce it.
 
@@ -311,6 +312,11 @@ def reduce_plant(
     manifold : {"quasi-steady", "corrected", "invariant"}
         ``spa``: where the fast coordinates are put (:func:`reduction.residualize`). ``qss``
         takes the quasi-steady manifold only (see :mod:`reduction.qss`).
+    scaled : bool
+        ``bt``/``bt-dc``: balance the model with its inputs and outputs in the plant's typical
+        scales (``plant.input_scale``, ``plant.output_scale``; see
+        :func:`reduction.balanced_reduction`), so that no output counts by its unit. The
+        reduced model is in physical units either way. ``False`` balances in physical units.
 
     Returns
     -------
@@ -329,6 +335,10 @@ def reduce_plant(
     if method not in METHODS:
         raise OptionError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     op = _check_op(plant, op)
+    if not isinstance(scaled, bool):
+        raise OptionError(f"scaled={scaled!r} must be True or False")
+    if not scaled and method not in ("bt", "bt-dc"):
+        raise OptionError(f"scaled=False applies to bt and bt-dc; {method} does not depend on the channels' units")
     full = plant.linearize(op)
     if dt is not None:
         if method == "qss":
@@ -341,7 +351,10 @@ def reduce_plant(
             raise OptionError(f"manifold={manifold!r} applies to spa, not {method}")
         if order is None:
             raise OptionError(f"{method} needs order=R (the number of states to keep)")
-        red = balanced_reduction(full, order, method="truncate" if method == "bt" else "residualize", unstable=unstable)
+        scales = {"input_scales": plant.input_scale, "output_scales": plant.output_scale} if scaled else {}
+        red = balanced_reduction(
+            full, order, method="truncate" if method == "bt" else "residualize", unstable=unstable, **scales
+        )
         return PlantReduction(plant, method, None, op, full, red.sys, red)
     fast_t, coords, slow, _ = _fast_set(plant, full, split, fast, order, op, coordinates)
     if method == "spa":

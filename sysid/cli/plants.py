@@ -52,11 +52,29 @@ def run(args: argparse.Namespace) -> int:
         print(f"\n{kind}:")
         for c in d[kind]:
             lim = c["limits"]
-            rng = "" if lim == [float("-inf"), float("inf")] else f" range [{lim[0]:.4g}, {lim[1]:.4g}]"
-            print(f"  {c['name']:<10} [{c['unit'] or '-'}] {c['description']}{rng}")
+            rng = "" if lim == [float("-inf"), float("inf")] else f", range [{lim[0]:.4g}, {lim[1]:.4g}]"
+            print(f"  {c['name']:<10} [{c['unit'] or '-'}] {c['description']}, typical +/-{c['scale']:.3g}{rng}")
+    print("\n(typical: the variation a channel is scaled by where units would otherwise weigh it, as in sysid reduce)")
     if d["fast_states"]:
         print(f"\nfast states (singular perturbation): {', '.join(d['fast_states'])}")
-    print("\nparameters:")
+    if d["splits"]:
+        print("\nsplits (sysid reduce NAME --method spa --split SPLIT):")
+        for n, sp in d["splits"].items():
+            tag = " (default)" if n == d["default_split"] else ("" if sp["recommended"] else " (not recommended)")
+            print(f"  {n}{tag}: slow {', '.join(sp['slow'])}; fast {', '.join(sp['fast'])}")
+            if sp["note"]:
+                print(f"      {sp['note']}")
+    rig = d.get("rig")
+    if rig:
+        ck = rig["clock"]
+        clock = ", ".join(f"{k} {v:g}" for k, v in ck.items()) if isinstance(ck, dict) else f"{ck:g}"
+        amp = ", ".join(f"{k} +/-{v:g}" for k, v in rig["amplitude"].items())
+        print(f"\nrig (sysid generate defaults): dt {rig['dt']:g} s, {rig['duration']:g} s records, PRBS {amp}, "
+              f"clock {clock} s")  # fmt: skip
+        for u, (x, gain) in rig["centering"].items():
+            print(f"  closed loop: a centring loop {u} -= {gain:g} * ({x} - {x}0) holds {x} near its operating "
+                  "value (the records are closed-loop data)")
+    print("\nparameters (source 'seed NNN': the numbered source paper of PLANTS.md, named above):")
     for p in d["parameters"]:
         print(f"  {p['name']:<12} {p['value']:<14.6g} {p['unit']:<14} {p['source']}")
     if args.linearize:

@@ -352,6 +352,10 @@ def _reduced_model(
     )
 
 
+def _is_scaled(cmp: Comparison) -> bool:
+    return bool(np.any(cmp.input_scales != 1.0) or np.any(cmp.output_scales != 1.0))
+
+
 def _fmt(v: float, spec: str = ".3g") -> str:
     return "-" if not np.isfinite(v) else format(v, spec)
 
@@ -373,17 +377,22 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
         )
     else:
         hsv = ", ".join(f"{h:.4g}" for h in red.hsv[: min(len(red.hsv), 12)])
-        print(f"hankel singular values: {hsv}{' ...' if len(red.hsv) > 12 else ''}")
+        of = " (inputs and outputs in the plant's typical scales)" if _is_scaled(cmp) else ""
+        print(f"hankel singular values{of}: {hsv}{' ...' if len(red.hsv) > 12 else ''}")
         print(
             f"a-priori bound 2*sum(removed hsv) = {red.error_bound:.4g}"
             + (f"; {red.n_unstable} unstable mode(s) kept" if red.n_unstable else "")
         )
     units = dict(zip(model.output_names, model.output_units, strict=True))
     print(
-        f"step window {cmp.t[-1]:.4g} s, PRBS {cmp.t_prbs[-1]:.4g} s; errors per output "
-        "(step: worst input; max error in % of the full response's range)"
+        f"step window {cmp.t[-1]:.4g} s, PRBS {cmp.t_prbs[-1]:.4g} s; errors per output (step: worst input; "
+        "max: max abs error in % of the full response's range; nrmse: ||y - yr|| / ||y - mean y||, 0 is exact; "
+        "nrmse_pp: RMS error / range)"
     )
-    print(f"{'output':<14} {'unit':<6} {'step max %':>10} {'fit':>8} {'pp':>8} {'prbs max %':>10} {'fit':>8} {'pp':>8}")
+    print(
+        f"{'output':<14} {'unit':<6} {'step max %':>10} {'nrmse':>8} {'nrmse_pp':>8} {'prbs max %':>10} "
+        f"{'nrmse':>8} {'nrmse_pp':>8}"
+    )
     for i, o in enumerate(model.output_names):
         with np.errstate(all="ignore"):
             sm = np.nanmax(cmp.step_max_error_pct[i]) if np.any(np.isfinite(cmp.step_max_error_pct[i])) else np.nan
@@ -400,6 +409,8 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
         if not np.isfinite(cmp.bandwidth)
         else f"{cmp.bandwidth:.4g} rad/s ({cmp.bandwidth / (2 * np.pi):.4g} Hz)"
     )
+    if _is_scaled(cmp):
+        print("frequency domain with inputs and outputs in the plant's typical scales (sysid plants NAME lists them):")
     print(
         f"H-inf error {cmp.hinf_error:.4g} ({_fmt(100 * rel, '.3g')} % of ||G||inf, "
         f"at {cmp.hinf_error_omega:.4g} rad/s, {cmp.hinf_method}); "
@@ -425,7 +436,9 @@ def run(args: argparse.Namespace) -> int:
         pr, extra = _reduce_plant(args, source)
         red = pr.reduction
         progress(f"comparing {source.nx}- and {int(pr.sys.nstates)}-state models ...")
-        cmp = compare(pr.full, pr.sys, t_final=args.t_final)
+        # in the plant's typical scales, as bt/bt-dc balance it: no output counts by its unit
+        cmp = compare(pr.full, pr.sys, t_final=args.t_final, input_scales=source.input_scale,
+                      output_scales=source.output_scale)  # fmt: skip
         reduced = _plant_model(source, pr, args, cmp, extra)
         model = IdentifiedModel(sys=pr.full, output_units=source.output_units, input_units=source.input_units)
         units = source.output_units
@@ -459,7 +472,7 @@ def _print_nonlinear(nl: dict[str, Any], units: tuple[str, ...], outputs: tuple[
         f"{sig['dt']:g} s, seed {sig['seed']}); wall time full {nl['wall_time_full_s']:.3g} s, reduced "
         f"{nl['wall_time_reduced_s']:.3g} s"
     )
-    print(f"{'output':<14} {'unit':<6} {'max %':>10} {'fit':>8} {'pp':>8}")
+    print(f"{'output':<14} {'unit':<6} {'max %':>10} {'nrmse':>8} {'nrmse_pp':>8}")
     for o, u in zip(outputs, units, strict=True):
         print(
             f"{o:<14} {u or '-':<6} {_fmt(nl['max_error_pct'][o], '.3f'):>10} "

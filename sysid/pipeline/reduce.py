@@ -12,7 +12,6 @@ import control
 import numpy as np
 
 import reduction
-from plants.pi_groups import nondimensionalize
 from reduction.plants import plant_splits
 from sysid.errors import OptionError, SolverError
 from sysid.models import statespace
@@ -20,12 +19,6 @@ from sysid.pipeline.context import PlantRun
 from sysid.pipeline.identify import excited_inputs
 
 __all__ = ["run_reduction"]
-
-def _scaled(sys: Any, su: np.ndarray, sy: np.ndarray) -> Any:
-    """``diag(1/sy) G diag(su)``: the model in per-unit-of-typical-variation inputs and outputs."""
-    return nondimensionalize(sys, 1.0, input_scales=su, output_scales=sy, input_names=sys.input_labels,
-                             output_names=sys.output_labels)
-
 
 def _figures(cmp: reduction.Comparison, w_max: float) -> dict[str, Any]:
     return {
@@ -64,22 +57,20 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     fast = sp.timescale.fast_rate if sp.timescale is not None else 0.0
     w_max = min(0.1 * fast if fast > 0 else np.inf, np.pi / rd.dt)
     grid = np.logspace(np.log10(w_max) - 3, np.log10(w_max) + 1, 400)
-    full_s = _scaled(full, su, sy)
-    # balanced truncation of the scaled model, the one it is scored on: Hankel singular values
+    # balanced reduction of the scaled model, the one it is scored on: Hankel singular values
     # depend on the input and output units, so balancing in physical units would weigh a pressure
     # in Pa against a position in m; its HSVs and a-priori bound then refer to the scaled model too
+    scales = {"input_scales": su, "output_scales": sy}
     try:
-        bt = reduction.balanced_reduction(full_s, order, method="residualize", unstable="keep")
+        bt = reduction.balanced_reduction(full, order, method="residualize", unstable="keep", **scales)
     except SolverError:
         # DC-matching needs an invertible A22 of the balanced realisation; plain truncation does not
-        bt = reduction.balanced_reduction(full_s, order, method="truncate", unstable="keep")
-    bt_phys = _scaled(bt.sys, 1.0 / su, 1.0 / sy)  # back to physical units (for the Bode plot)
+        bt = reduction.balanced_reduction(full, order, method="truncate", unstable="keep", **scales)
     cmps: dict[str, reduction.Comparison] = {}
 
     def row(key: str, red: reduction.Reduction, **extra: Any) -> dict[str, Any]:
         """A reduction's line of the report: its states, poles and comparison with the full model."""
-        red_s = red.sys if red is bt else _scaled(red.sys, su, sy)
-        cmps[key] = reduction.compare(full_s, red_s, omega=grid)
+        cmps[key] = reduction.compare(full, red.sys, omega=grid, **scales)
         return {"n_full": full.nstates, "n_reduced": red.order, "kept": list(red.kept), **extra,
                 "poles": _poles(red.sys), **_figures(cmps[key], w_max)}  # fmt: skip
 
@@ -117,7 +108,7 @@ def run_reduction(ctx: PlantRun) -> dict[str, Any]:
     G = {
         "full": reduction.freqresp(full, w)[:, 0, 0],
         "reduced": reduction.freqresp(sp.sys, w)[:, 0, 0],
-        "bt": reduction.freqresp(bt_phys, w)[:, 0, 0],
+        "bt": reduction.freqresp(bt.sys, w)[:, 0, 0],
     }
     ident = ctx.models.get("n4sid")
     if ident is not None:

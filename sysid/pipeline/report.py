@@ -151,7 +151,9 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
         rows = []
         for key, r in red.items():
             if isinstance(r, dict) and "n_reduced" in r:
-                rows.append({"method": key, "states kept": ", ".join(r["kept"]),
+                # the balanced row says which balanced method ran (bt-dc, or bt where DC matching failed)
+                method = f"{r['method']} (scaled)" if key == "bt" and "method" in r else key
+                rows.append({"method": method, "states kept": ", ".join(r["kept"]),
                              "n": f"{r['n_full']}->{r['n_reduced']}",
                              "FRF error % (band)": _num(r["freq_rel_error_pct"], 2),
                              "within 10 % up to": _valid_to(r.get("bandwidth_10pct")),
@@ -214,18 +216,22 @@ def _section_table(sec: dict[str, Any]) -> str:
 
 #: what the summary table's columns mean (printed under it)
 LEGEND = """\
-Columns: **arx, n4sid, pem**: model orders and the worst validation fit (MATLAB's fit %, simulation
-with the initial state estimated) over the plant's outputs and its two validation records
-(multisine, steps). **reduction**: the plant's default singular-perturbation split, states full ->
-reduced, the largest relative frequency-response error in the band (inputs and outputs in their
-typical scales) and the frequency up to which that error stays below 10 %. **estimation**: the
-mean NIS (identified model's Kalman filter, validation record) or NEES (EKF/UKF on the plant,
-against the true states) over its degrees of freedom, *ok* when the time-averaged statistic is
-inside its 95 % chi-square band. **closed loop**: controllers designed on an identified model (an
-N4SID model of the loop's own input-output channel, order `model_order`, not the multi-output
-model of the identification columns) and on the reduced model; *validated* when the model's
-closed loop predicts the nonlinear plant's with a fit of at least the threshold (90 %) on every
-controlled output and the plant loop stays stable (it scores the model, not the controller's
+Columns: **status**: *ok* when every step ran (not a verdict on the figures beside it). **arx,
+n4sid, pem**: model orders and the worst validation fit (MATLAB's fit %, simulation with the initial
+state estimated) over the plant's outputs and its two validation records (multisine, steps).
+**reduction**: the plant's default singular-perturbation split, states full -> reduced, the largest
+relative frequency-response error in the band (inputs and outputs in their typical scales) and the
+frequency up to which that error stays below 10 %; each plant's section adds balanced reduction to
+the same order (*bt-dc (scaled)*: balanced residualisation of the model in those scales).
+**estimation**: the mean NIS (identified model's Kalman filter, validation record) or NEES (EKF/UKF
+on the plant, against the true states) over its degrees of freedom, *ok* when the time-averaged
+statistic is inside its 95 % chi-square band (the samples' correlation counted as fewer effective
+samples). The share of samples inside the per-sample band is shown but decides nothing, and an
+EKF/UKF's verdict is its NEES test (its NIS is listed too). **closed loop**: controllers designed on
+an identified model (an N4SID model of the loop's own input-output channel, order `model_order`, not
+the multi-output model of the identification columns) and on the reduced model; *validated* when the
+model's closed loop predicts the nonlinear plant's with a fit of at least the threshold (90 %) on
+every controlled output and the plant loop stays stable (it scores the model, not the controller's
 performance)."""
 
 

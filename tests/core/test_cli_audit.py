@@ -306,6 +306,19 @@ def test_plants_json_has_the_rig_settings_generate_help_points_to(capsys):
     assert code == 0
     rig = json.loads(out)["rig"]
     assert rig["dt"] == 1e-3 and rig["amplitude"] == {"i": 2e-3} and rig["clock"] == 5e-3
+    assert rig["centering"] == {"i": ["x", 0.1]}
+
+
+def test_plants_text_lists_splits_scales_and_the_centring_loop(capsys):
+    """What --split, the scaled comparisons and the records' closed loop refer to, without --json."""
+    code, out, _ = run(capsys, ["plants", "vapor_compression"])
+    assert code == 0
+    assert "splits (sysid reduce NAME --method spa --split SPLIT):" in out
+    assert "  SP6 (default): slow Le1, Twe1, Twe2, Twc1, Twc2, Twc3; fast Pe, he2, Lc1, Pc, hc3" in out
+    assert "  SP5-walls" in out and "typical +/-" in out
+    assert "centring loop" not in out  # the VCC is open loop
+    code, out, _ = run(capsys, ["plants", "servo_cylinder"])
+    assert "closed loop: a centring loop i -= 0.1 * (x - x0)" in out and "R3 (not recommended)" in out
 
 
 def test_a_repeated_warning_prints_once(capsys):
