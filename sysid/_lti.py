@@ -1150,10 +1150,13 @@ def finish(
     stable = bool(rho < 1.0)
     warn_list = []
     if not stable:
-        msg = (
-            f"the identified {method} model is unstable (spectral radius {rho:.6g} >= 1); "
-            "use stable=True (sysid identify --stable), another order, or check the data"
+        fix = (
+            "try another order (na, nb), the IV4 estimator (method='iv4', sysid identify --arx-method iv4), or "
+            "check the data"
+            if method.startswith("arx")
+            else "use stable=True (sysid identify --stable), another order, or check the data"
         )
+        msg = f"the identified {method} model is unstable (spectral radius {rho:.6g} >= 1); {fix}"
         warn_list.append(msg)
         warnings.warn(msg, StabilityWarning, stacklevel=3)
     names = prep.output_names

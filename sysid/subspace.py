@@ -94,6 +94,7 @@ References
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -107,7 +108,7 @@ from sysid import _lti
 from sysid._frozen import lock_fields
 from sysid._lti import Offset, Prepared, lsq
 from sysid.data import Experiment
-from sysid.errors import IdentificationError, OptionError
+from sysid.errors import IdentifiabilityWarning, IdentificationError, OptionError
 from sysid.models import IdentifiedModel
 
 __all__ = ["n4sid", "moesp", "cva", "select_order", "OrderSelection", "WEIGHTINGS"]
@@ -811,6 +812,16 @@ def _run(
         chosen = cand[int(np.argmax(vfit_a.mean(axis=1)))]  # type: ignore[union-attr]
     else:
         chosen = gap_order
+    if criterion != "gap" and len(cand) > 1 and chosen == cand[-1]:
+        # an edge choice: the criterion may keep improving beyond the candidates
+        span = f"{cand[0]}..{cand[-1]}" if cand == list(range(cand[0], cand[-1] + 1)) else ", ".join(map(str, cand))
+        edge = (
+            f"the order search picked its largest candidate, nx={chosen} (orders {span}, by "
+            f"{criterion}), so a larger order may score better; widen the candidates (orders=..., sysid identify "
+            "--orders A..B), or look for drift, an integrator or nonlinearity in the data"
+        )
+        warnings.warn(edge, IdentifiabilityWarning, stacklevel=3)
+        info["note"] = f"{info['note']}; {edge}" if "note" in info else edge
     sel = OrderSelection(
         orders=tuple(cand),
         singular_values=sv.copy(),

@@ -118,9 +118,11 @@ def run(args: argparse.Namespace) -> int:
         if not man_path.is_file():
             # --force in the hint only when there are record files it would replace
             force = out.is_dir() and any((out / f).exists() for f in _record_files(names))
-            raise DataError(
-                f"{man_path} does not exist; generate the datasets first ({command(plants, args.out, force)})"
-            )
+            shipped = Path(__file__).resolve().parents[2] / DEFAULT_OUT
+            hint = f"generate the datasets first ({command(plants, args.out, force)})"
+            if (shipped / MANIFEST).is_file() and shipped.resolve() != out.resolve():
+                hint = f"to check the shipped set, give --out {shipped}; to make one here, {hint}"
+            raise DataError(f"{man_path} does not exist; {hint}")
         files = _manifest_files(man_path)
         want = {k: v for k, v in files.items() if k in _record_files(names)}
         # the files on disk against the manifest, then a fresh regeneration against it

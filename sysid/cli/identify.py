@@ -18,7 +18,7 @@ from sysid.cli._common import (
     parse_samples,
     progress,
 )
-from sysid.errors import OptionError, StabilityWarning
+from sysid.errors import IdentifiabilityWarning, OptionError, StabilityWarning
 from sysid.io import load_experiment
 
 EXAMPLE = """examples:
@@ -29,7 +29,11 @@ EXAMPLE = """examples:
       --method pem --json -o dryer.json
 
 Without --na/--nb/--nk, ARX orders come from delayest + arxstruc (na, nb in 1..10) and the
---criterion (default bic). Subspace orders: --order auto (default) picks by --criterion (bic).
+--criterion (default bic). Subspace orders: --order auto (default) picks by --criterion (bic)
+among --orders (default 1..10), and warns when it picks the largest candidate.
+
+--method n4sid, moesp and cva name the subspace weighting (the API's subspace.n4sid() defaults
+to weighting="moesp"; pass weighting="n4sid" for the CLI's --method n4sid).
 """
 
 METHODS = ("arx", "n4sid", "moesp", "cva", "pem")
@@ -47,6 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_data_args(p)
     p.add_argument("--method", choices=METHODS, default="n4sid", help="identification method (default n4sid)")
     p.add_argument("--order", default="auto", help="state order N, or 'auto' (subspace and pem; default auto)")
+    p.add_argument(
+        "--orders", metavar="A..B", help="candidate orders of --order auto: 'A..B' or a list '2,4,6' (default 1..10)"
+    )
     p.add_argument("--na", help="ARX A orders: N, or a matrix 'a,b;c,d' (ny x ny)")
     p.add_argument("--nb", help="ARX B orders: N, or a matrix (ny x nu)")
     p.add_argument("--nk", help="ARX delays: N, or a matrix (ny x nu)")
@@ -102,6 +109,23 @@ def _order(text: str) -> int | str:
     if v < 1:
         raise OptionError(f"--order {v} must be >= 1")
     return v
+
+
+def _candidates(text: str | None) -> list[int] | None:
+    """``"2..12"`` -> [2, ..., 12], ``"2,4,6"`` -> [2, 4, 6]."""
+    if text is None:
+        return None
+    try:
+        if ".." in text:
+            lo, hi = (int(v) for v in text.split(".."))
+            vals = list(range(lo, hi + 1))
+        else:
+            vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise OptionError(f"--orders {text!r} must be a range 'A..B' or a list like '2,4,6' of integers") from None
+    if not vals or min(vals) < 1:
+        raise OptionError(f"--orders {text!r} must hold positive orders (a range 'A..B' with 1 <= A <= B)")
+    return sorted(set(vals))
 
 
 def _horizon(text: str | None) -> Any:
@@ -169,6 +193,9 @@ def _check_applicable(args: argparse.Namespace, order: int | str) -> None:
             )
     elif args.criterion is not None and order != "auto":
         raise OptionError(f"--criterion picks the order of --order auto; leave it out with --order {order}")
+    if args.orders is not None and (m == "arx" or order != "auto"):
+        why = "with --method arx (its search is na, nb in 1..10)" if m == "arx" else f"with --order {order}"
+        raise OptionError(f"--orders lists the candidates of --order auto; leave it out {why}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -203,6 +230,8 @@ def run(args: argparse.Namespace) -> int:
     with warnings.catch_warnings():
         # reported below from the model's provenance, once, whatever the warning filters
         warnings.simplefilter("ignore", StabilityWarning)
+        # printed below as the order search's note (provenance["subspace"]["note"])
+        warnings.filterwarnings("ignore", "the order search picked its largest", IdentifiabilityWarning)
         if args.method == "arx":
             if na is None and nb is None and nk is None:
                 progress("arx: delays by delayest, orders by arxstruc (na, nb in 1..10)")
@@ -231,6 +260,7 @@ def run(args: argparse.Namespace) -> int:
                 order,
                 weighting=weighting,
                 horizon=horizon,
+                orders=_candidates(args.orders),
                 criterion=crit or "bic",
                 val=val,
                 feedthrough=args.feedthrough,

@@ -7,11 +7,12 @@ import argparse
 from sysid.cli._common import Formatter, emit_json, progress
 
 EXAMPLE = """examples:
-  sysid view runs/latest                          # open runs/latest/workbench.rrd in the Rerun viewer
-  sysid view runs/latest --screenshot shots/wb.png
+  sysid run --name demo && sysid view runs/demo   # open runs/demo/workbench.rrd in the Rerun viewer
+  sysid view runs/demo --screenshot /tmp/wb.png
   sysid view identify.rrd --screenshot /tmp/id.png --force --json
 
-RUN is a run folder written by 'sysid run' (it holds workbench.rrd) or any .rrd file. The viewer
+RUN is a run folder written by 'sysid run' (it holds workbench.rrd; 'sysid run' prints its name
+as 'open the record with: sysid view runs/NAME') or any .rrd file. The viewer
 serves on 127.0.0.1 only. Without a display (DISPLAY/WAYLAND_DISPLAY unset) the command says so
 and prints the command that opens the record on a desktop.
 

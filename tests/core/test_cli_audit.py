@@ -370,3 +370,15 @@ def test_a_tiny_asymmetry_of_noise_cov_is_rounding_not_an_error():
     G = statespace(np.eye(2) * 0.5, np.ones((2, 1)), np.eye(2), np.zeros((2, 1)), 1.0)
     m = IdentifiedModel(sys=G, noise_cov=[[1.0, 1e-12], [1.0000001e-12, 1.0]])
     assert m.noise_cov[0, 1] == 1e-12
+
+
+def test_datasets_check_elsewhere_points_to_the_shipped_set(capsys, tmp_path, monkeypatch):
+    """Outside the repository, ``--check`` names the shipped folder instead of only "generate them here"."""
+    from pathlib import Path
+
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(capsys, ["datasets", "--check"])
+    assert code == 2
+    shipped = Path(__file__).resolve().parents[2] / "datasets"
+    _one_error(err, f"to check the shipped set, give --out {shipped}")
+    assert not list(tmp_path.iterdir())

@@ -324,6 +324,10 @@ def test_a_too_long_horizon_is_blamed_with_the_largest_that_fits(files, capsys):
         (["--method", "arx", "--feedthrough"], "give --nk 0"),
         (["--method", "arx", "--na", "2", "--nb", "2", "--criterion", "aic"], "--criterion picks the ARX orders"),
         (["--order", "2", "--criterion", "aic"], "--criterion picks the order of --order auto"),
+        (["--order", "2", "--orders", "1..4"], "--orders lists the candidates of --order auto; leave it out with"),
+        (["--method", "arx", "--orders", "1..4"], "--orders lists the candidates of --order auto"),
+        (["--orders", "4..2"], "--orders '4..2' must hold positive orders"),
+        (["--orders", "a..b"], "--orders 'a..b' must be a range 'A..B'"),
     ],
 )
 def test_options_the_method_ignores_are_refused(files, capsys, argv, match):
@@ -349,3 +353,16 @@ def test_options_given_where_they_apply_still_run(files, capsys):
         argv = ["identify", est, "--inputs", "u", "--outputs", "y", *extra, "-o", tmp / f"ok{k}.json"]
         rc, _, err = _run(capsys, argv)
         assert rc == 0, (extra, err)
+
+
+def test_orders_set_the_candidates_and_an_edge_choice_is_reported(files, capsys):
+    """--orders sets the candidates; a search that ends on its largest one says so, once."""
+    tmp, est, _ = files
+    rc, out, err = _run(capsys, ["identify", est, "--inputs", "u", "--outputs", "y", "--orders", "1..1", "--json",
+                                 "-o", tmp / "m1.json"])  # fmt: skip
+    assert rc == 0, err
+    assert json.loads(out)["nx"] == 1
+    rc, out, err = _run(capsys, ["identify", est, "--inputs", "u", "--outputs", "y", "--orders", "1,2",
+                                 "-o", tmp / "m2.json"])  # fmt: skip
+    assert rc == 0 and "nx=2" in out
+    assert err.count("picked its largest candidate, nx=2 (orders 1..2, by bic)") == 1, err

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from sysid import _lti, metrics, subspace
 from sysid.data import Experiment, concat
-from sysid.errors import DataError, IdentificationError, OptionError, StabilityWarning
+from sysid.errors import DataError, IdentifiabilityWarning, IdentificationError, OptionError, StabilityWarning
 from sysid.models import statespace
 
 
@@ -137,6 +137,13 @@ def test_stability_enforcement(gen):
         warnings.simplefilter("error", StabilityWarning)
         ms = subspace.n4sid(exp, 2, offset="none", stable=True)
     assert ms.is_stable() and ms.provenance["stable"] is True
+    # ARX has no stable=True: its warning names what an ARX user can do instead
+    from sysid import arx
+
+    with pytest.warns(StabilityWarning) as rec:
+        arx.arx(exp, 2, 2, 0, offset="none")
+    msg = str(rec[0].message)
+    assert "method='iv4'" in msg and "stable=True" not in msg, msg
 
 
 def test_stability_enforcement_mirrors_an_integrator_just_outside(gen):
@@ -266,3 +273,19 @@ def test_validation_data_with_other_channels_are_refused(gen):
 
     with pytest.raises(DataError, match="validation record 0 has channels"):
         arx.arxstruc(case.est, other, na=[1], nb=[1])
+
+
+def test_an_order_search_that_picks_its_largest_candidate_warns(gen):
+    """A sixth-order system searched over 1..3 picks 3, the edge: the criterion is still falling there."""
+    rng = np.random.default_rng(4)
+    A, B, C, D, _ = gen.random_system(6, 1, 1, rng)
+    u = rng.standard_normal((2000, 1))
+    y = gen.ref_simulate(A, B, C, D, u) + 1e-3 * rng.standard_normal((2000, 1))
+    exp = Experiment(u=u, y=y, dt=1.0)
+    with pytest.warns(IdentifiabilityWarning, match="picked its largest candidate, nx=3 \\(orders 1..3, by bic\\)"):
+        m = subspace.n4sid(exp, "auto", orders=[1, 2, 3])
+    assert m.nx == 3 and "largest candidate" in m.provenance["subspace"]["note"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IdentifiabilityWarning)
+        m = subspace.n4sid(exp, "auto", orders=list(range(1, 11)))  # an inner choice: no warning
+    assert m.nx < 10
