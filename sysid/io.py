@@ -359,6 +359,10 @@ def parse_csv_table(text: str, path: Path) -> tuple[list[str], NDArray[np.float6
     if not rows:
         raise FileFormatError(f"{path} is empty")
     header = [h.strip() for h in rows[0]]
+    if len(header) == 1 and ";" in header[0]:
+        raise FileFormatError(
+            f"{path} is separated by ';', not ','; save it as comma-separated CSV (with '.' as the decimal point)"
+        )
     while header and header[-1] == "":
         header.pop()
     if not header:
@@ -537,7 +541,10 @@ def read_csv(
             raise DataError(f"{p} has no column {c!r}; its columns are {', '.join(header)}")
         if not np.all(np.isfinite(cols[c])):
             k = int(np.argmax(~np.isfinite(cols[c])))
-            raise DataError(f"{p} column {c!r} has an empty, NaN or infinite value at data row {k + 1}")
+            raise DataError(
+                f"{p} column {c!r} has an empty, NaN or infinite value at data row {k + 1} (counting from 1 after "
+                "the header); fill it in, or keep the rows before or after it with --samples START:STOP"
+            )
     tname = next((h for h in header if h.lower() in ("t", "time")), None)
     t0 = 0.0
     if tname is not None and tname not in ins + outs:

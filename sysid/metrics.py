@@ -219,7 +219,7 @@ class CompareResult:
     yhat : tuple of ndarray, each (N_e, ny)
         Model outputs (raw units, operating point included).
     fit, nrmse, rmse : ndarray, shape (n_exp, ny)
-        Per experiment and channel, on the evaluated samples (see ``init_samples``).
+        Per experiment and channel, on the evaluated samples (see ``skip``).
     x0 : ndarray, shape (n_exp, nx)
         Initial states used.
     pooled_fit, pooled_rmse : ndarray, shape (ny,)

@@ -92,7 +92,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             args = parser.parse_args(None if argv is None else list(argv))
         except UsageError as exc:
-            print(f"error: {exc}", file=sys.stderr)
+            msg = str(exc)
+            # unknown options reach the top-level parser: point to the command's own help
+            cmd = next((a for a in (sys.argv[1:] if argv is None else argv) if a in COMMANDS), None)
+            if cmd is not None:
+                msg = msg.replace("(see 'sysid --help')", f"(see 'sysid {cmd} --help')")
+            print(f"error: {msg}", file=sys.stderr)
             return 2
         if args.command is None:
             parser.print_help(sys.stderr)

@@ -63,6 +63,11 @@ EXAMPLE = """examples:
   sysid validate car.json --plant quarter_car --controller skyhook --input i --controlled d -o sky.json
   sysid validate pump.json --plant swashplate_pump --controller pid-de --input V --controlled theta \\
       --set maxiter=4 -o pump_de.json
+
+VALIDATED judges the model, not the controller: the model's closed loop predicts the nonlinear
+plant's (closed-loop fit >= --threshold % on every controlled output) and the plant loop stays
+stable. A validated loop may still overshoot or never settle (settling time inf); read those
+figures for the controller. Exit status 0 when validated, 1 when not, 2 on bad input.
 """
 
 #: reference step levels (multiples of the amplitude) of --reference steps

@@ -349,6 +349,11 @@ def test_plain_csv_messages_name_the_file_and_the_row(capsys, tmp_path):
     code, _, err = run(capsys, ["info", str(tmp_path / "inf.csv"), "--inputs", "u", "--outputs", "y"])
     assert code == 2
     _one_error(err, "inf.csv column 'u' has an empty, NaN or infinite value at data row 2")
+    assert "--samples START:STOP" in err  # and how to get past it
+    (tmp_path / "semi.csv").write_text("t;u;y\n0;1;2\n0.1;2;3\n")
+    code, _, err = run(capsys, ["info", str(tmp_path / "semi.csv"), "--inputs", "u", "--outputs", "y"])
+    assert code == 2
+    _one_error(err, "semi.csv is separated by ';', not ','")
     _plain_csv(tmp_path / "plain.csv")
     code, _, err = run(capsys, ["info", str(tmp_path / "plain"), "--inputs", "u", "--outputs", "y"])
     assert code == 2
@@ -382,3 +387,9 @@ def test_datasets_check_elsewhere_points_to_the_shipped_set(capsys, tmp_path, mo
     shipped = Path(__file__).resolve().parents[2] / "datasets"
     _one_error(err, f"to check the shipped set, give --out {shipped}")
     assert not list(tmp_path.iterdir())
+
+
+def test_an_unknown_option_points_to_the_commands_own_help(capsys):
+    code, _, err = run(capsys, ["plants", "--bogus"])
+    assert code == 2
+    _one_error(err, "unrecognized arguments: --bogus (see 'sysid plants --help')")

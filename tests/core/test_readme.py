@@ -39,3 +39,12 @@ def test_cli_table_names_existing_commands():
 def test_every_linked_screenshot_exists():
     links = re.findall(r"\((docs/screenshots/[^)]+\.png)\)", README.read_text())
     assert links and all((README.parent / link).is_file() for link in links), links
+
+
+def test_every_local_link_and_named_path_exists():
+    """Markdown links into the repository, and the repository paths the README names in backticks."""
+    text = README.read_text()
+    links = re.findall(r"\]\(((?!https?:)[^)]+)\)", text)
+    paths = re.findall(r"`((?:docs|datasets|tests|bench|tools|sysid|plants|reduction|estimators)/[\w./-]+)`", text)
+    missing = [p for p in links + paths if not (README.parent / p.rstrip("/")).exists() and "*" not in p]
+    assert links and paths and not missing, missing
