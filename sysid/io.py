@@ -427,6 +427,26 @@ def _split_names(names: Sequence[str] | str | None) -> list[str]:
     return [str(s) for s in names]
 
 
+def _renames(items: list[str], path: Path) -> tuple[list[str], list[str]]:
+    """``["u=uVal", "y"]`` -> channels ``["u", "y"]`` read from the columns ``["uVal", "y"]``.
+
+    ``CHANNEL=COLUMN`` reads a channel from a column (or variable) of another name, so that a file
+    whose columns are named otherwise than a model's channels (a benchmark's ``uVal`` beside its
+    ``uEst``) can be scored against the model.
+    """
+    chans, srcs = [], []
+    for it in items:
+        name, eq, src = (x.strip() for x in it.partition("="))
+        if eq and not (name and src):
+            raise OptionError(f"{path}: channel {it!r} must be NAME or CHANNEL=COLUMN (e.g. u=uVal)")
+        chans.append(name)
+        srcs.append(src if eq else name)
+    dup = sorted({c for c in chans if chans.count(c) > 1})
+    if dup:
+        raise OptionError(f"{path}: channel name(s) {dup} are given twice; each channel needs its own name")
+    return chans, srcs
+
+
 def parse_sample_range(text: str, what: str = "samples") -> slice:
     """``"START:STOP"`` (0-based, STOP exclusive, either may be empty) -> slice."""
     lo, sep, hi = text.partition(":")
@@ -511,9 +531,11 @@ def read_csv(
     Parameters
     ----------
     inputs, outputs : sequence of str or comma-separated str
-        Column names for the inputs and outputs.
+        Column names for the inputs and outputs; ``CHANNEL=COLUMN`` reads a channel from a column
+        of another name (``u=uVal``: the channel ``u`` from the column ``uVal``).
     dt : float, optional
-        Sample time [s]. Without it, a ``t`` or ``time`` column gives it (checked uniform).
+        Sample time [s]. Without it, a ``t`` or ``time`` column gives it (checked uniform), or
+        else the first value of a ``Ts`` or ``dt`` column.
     samples : slice or str, optional
         Keep only these rows (after the header).
     units : mapping, optional
@@ -524,13 +546,14 @@ def read_csv(
         raise DataError(f"{p} does not exist")
     ins, outs = _split_names(inputs), _split_names(outputs)
     _need_channels(ins, outs, p, "--inputs a,b --outputs c,d")
+    (ins, in_src), (outs, out_src) = _renames(ins, p), _renames(outs, p)
     try:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise FileFormatError(f"{p} is not UTF-8 text") from None
     header, table = parse_csv_table(text, p)
     cols = {h: table[:, j] for j, h in enumerate(header)}
-    for c in ins + outs:
+    for c in in_src + out_src:
         where = [j for j, h in enumerate(header) if h == c]
         if len(where) > 1:
             raise DataError(
@@ -547,14 +570,32 @@ def read_csv(
             )
     tname = next((h for h in header if h.lower() in ("t", "time")), None)
     t0 = 0.0
-    if tname is not None and tname not in ins + outs:
+    if tname is not None and tname not in in_src + out_src:
         t = cols[tname][_slice(samples, table.shape[0])]
         step = _check_time(t, dt, p)
         dt = step if dt is None else dt
         t0 = float(cols[tname][0])
+    tsname = next((h for h in header if h in ("Ts", "dt")), None) if tname is None else None
+    if tsname is not None and tsname not in in_src + out_src:
+        # a sample-time column (a benchmark's Ts, often only on its first row), as a .mat's Ts scalar
+        vals = cols[tsname][np.isfinite(cols[tsname])]
+        if vals.size and vals[0] > 0:
+            if dt is not None and abs(vals[0] - dt) > TIME_UNIFORMITY_RTOL * dt:
+                raise DataError(f"{p}: its {tsname} column gives a sample time of {vals[0]:.6g} s, not dt={dt:g} s; "
+                                "leave --dt out")  # fmt: skip
+            dt = float(vals[0]) if dt is None else dt
     if dt is None:
         raise OptionError(f"{p} has no 't' or 'time' column; give the sample time with --dt")
-    return _finish(cols, ins, outs, float(dt), t0, samples, p, units, {"source_format": "csv"})
+    src = dict(zip(ins + outs, in_src + out_src, strict=True))
+    units = {c: units[s] for c, s in src.items() if s in units} if units else None
+    return _finish({c: cols[s] for c, s in src.items()}, ins, outs, float(dt), t0, samples, p, units,
+                   {"source_format": "csv", **_renamed_meta(src)})  # fmt: skip
+
+
+def _renamed_meta(src: Mapping[str, str]) -> dict[str, Any]:
+    """Provenance of the channels read from columns of other names (none: empty)."""
+    ren = {c: s for c, s in src.items() if c != s}
+    return {"renamed": ren} if ren else {}
 
 
 def _mat_vector(d: Mapping[str, Any], spec: str, path: Path) -> NDArray[np.float64]:
@@ -620,7 +661,9 @@ def _read_arrays(
 ) -> Experiment:
     ins, outs = _split_names(inputs), _split_names(outputs)
     _need_channels(ins, outs, p, "--inputs NAME --outputs NAME (variable names)")
-    cols = {c: _mat_vector(d, c, p) for c in ins + outs}
+    (ins, in_src), (outs, out_src) = _renames(ins, p), _renames(outs, p)
+    src = dict(zip(ins + outs, in_src + out_src, strict=True))
+    cols = {c: _mat_vector(d, s, p) for c, s in src.items()}
     lengths = {c: v.shape[0] for c, v in cols.items()}
     if len(set(lengths.values())) > 1:
         raise DataError(f"{p}: the variables have different lengths {lengths}; they must be equally long")
@@ -631,7 +674,8 @@ def _read_arrays(
             raise DataError(f"{p}: the time vector {tname!r} has {np.asarray(d[tname]).size} samples but the channels "
                             f"have {n}; they must be equally long")
     dt, t0 = _dt_from_vars(d, p, dt)
-    return _finish(cols, ins, outs, float(dt), t0, samples, p, units, {"source_format": fmt})
+    units = {c: units[s] for c, s in src.items() if s in units} if units else None
+    return _finish(cols, ins, outs, float(dt), t0, samples, p, units, {"source_format": fmt, **_renamed_meta(src)})
 
 
 def read_mat(
@@ -793,7 +837,8 @@ def load_experiment(
     path : str or path-like
     inputs, outputs : sequence of str or comma-separated str, optional
         Channels to use: names of a dataset's or CSV's columns, variable names of a ``.mat`` or
-        ``.npz``, column indices of a ``.dat``.
+        ``.npz``, column indices of a ``.dat``. For a CSV, ``.mat`` or ``.npz``,
+        ``CHANNEL=COLUMN`` names a channel read from a column or variable of another name.
     dt : float, optional
         Sample time [s] where the file has none (must agree with a dataset's).
     samples : slice or str, optional

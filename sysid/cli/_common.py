@@ -71,8 +71,12 @@ def add_data_args(p: argparse.ArgumentParser, name: str = "data", help: str | No
         "(then give --inputs/--outputs)",
     )
     g = p.add_argument_group("reading plain files")
-    g.add_argument("--inputs", metavar="A,B", help="input columns (names; 0-based indices for .dat)")
-    g.add_argument("--outputs", metavar="C,D", help="output columns (names; 0-based indices for .dat)")
+    g.add_argument(
+        "--inputs", metavar="A,B",
+        help="input columns (names, or CHANNEL=COLUMN to read a channel from a column of another name; 0-based "
+        "indices for .dat)",
+    )  # fmt: skip
+    g.add_argument("--outputs", metavar="C,D", help="output columns (as --inputs)")
     g.add_argument("--dt", type=float, metavar="S", help="sample time [s] when the file has no time column")
     g.add_argument("--samples", metavar="START:STOP", help="use only these rows (0-based, STOP exclusive)")
 

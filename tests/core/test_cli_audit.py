@@ -3,6 +3,7 @@ and the persistent-excitation check behind two of the cases."""
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import pytest
 from sysid import _lti
 from sysid.cli import main
 from sysid.data import Experiment
-from sysid.errors import IdentificationError
+from sysid.errors import DataError, IdentificationError
 from sysid.io import write_dataset
 
 DATASETS = Path(__file__).resolve().parents[2] / "datasets"
@@ -393,3 +394,27 @@ def test_an_unknown_option_points_to_the_commands_own_help(capsys):
     code, _, err = run(capsys, ["plants", "--bogus"])
     assert code == 2
     _one_error(err, "unrecognized arguments: --bogus (see 'sysid plants --help')")
+
+
+def test_channels_can_be_read_from_columns_of_other_names(capsys, tmp_path):
+    """A benchmark's estimation and test columns in one file (cascaded tanks: uEst, uVal, ..., Ts on
+    the first row only): identify on one pair, score on the other under the model's channel names."""
+    from sysid.io import load_experiment
+
+    src = Path(__file__).resolve().parents[2] / "datasets" / "real" / "cascaded_tanks" / "dataBenchmark.csv"
+    e = load_experiment(src, inputs="u=uVal", outputs="y=yVal")
+    a = np.genfromtxt(src, delimiter=",", names=True)
+    assert e.input_names == ("u",) and e.output_names == ("y",) and e.dt == 4.0  # the Ts column
+    np.testing.assert_array_equal(e.u[:, 0], a["uVal"])
+    assert e.meta["renamed"] == {"u": "uVal", "y": "yVal"}
+    model = tmp_path / "ct.json"
+    assert run(capsys, ["identify", str(src), "--inputs", "u=uEst", "--outputs", "y=yEst", "-o", str(model)])[0] == 0
+    code, out, _ = run(capsys, ["compare", str(model), str(src), "--inputs", "u=uVal", "--outputs", "y=yVal"])
+    fit = float(re.search(r"^y\s+(-?\d+\.\d+)", out, re.M).group(1))
+    assert code == 0 and 60.0 < fit < 75.0, out  # measured 65.0 % (nx = 3, the tanks overflow)
+    for spec, match in (("u=", "must be NAME or CHANNEL=COLUMN"), ("u=uEst,u=uVal", "are given twice")):
+        code, _, err = run(capsys, ["info", str(src), "--inputs", spec, "--outputs", "y=yVal"])
+        assert code == 2
+        _one_error(err, match)
+    with pytest.raises(DataError, match="its Ts column gives a sample time of 4 s, not dt=1 s"):
+        load_experiment(src, inputs="u=uVal", outputs="y=yVal", dt=1.0)
