@@ -199,7 +199,10 @@ def _mats(model: Any) -> _Mats:
         dt = model.dt
         dt = 0.0 if dt is None or dt is True else float(dt)
         return _Mats(A, B, C, D, np.zeros((n, ny)), np.zeros(n), np.zeros(nu), np.zeros(ny), dt, None, None)
-    raise OptionError(f"model must be an IdentifiedModel or a control.StateSpace, got {type(model).__name__}")
+    hint = "; pass its .model (the IdentifiedModel)" if hasattr(model, "model") else ""
+    raise OptionError(
+        f"model must be an IdentifiedModel or a control.StateSpace, got {type(model).__name__}{hint}"
+    )
 
 
 def _kstep(kstep: int | None) -> int | None:

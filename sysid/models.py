@@ -400,6 +400,18 @@ class IdentifiedModel:
             return bool(np.all(np.abs(p) < 1.0 - margin))
         return bool(np.all(p.real < -margin))
 
+    def __repr__(self) -> str:
+        """A one-line summary (the matrices and the provenance are attributes): method, orders,
+        channels, sample time, stability and the fits."""
+        orders = ", ".join(f"{k}={v}" for k, v in dict(self.orders).items() if k != "nx")
+        fits = {k: {o: round(float(x), 2) for o, x in v.items()} for k, v in dict(self.fit).items()
+                if isinstance(v, Mapping) and k in ("estimation", "validation")}  # fmt: skip
+        return (
+            f"IdentifiedModel(method={self.method!r}, nx={self.nx}{', ' + orders if orders else ''}, "
+            f"inputs={list(self.input_names)}, outputs={list(self.output_names)}, dt={self.dt:g}, "
+            f"stable={self.is_stable()}{', fit=' + repr(fits) if fits else ''})"
+        )
+
     def to_statespace(self) -> control.StateSpace:
         """The deterministic part ``(A, B, C, D)`` as a :class:`control.StateSpace` (names, ``dt``)."""
         return self.sys

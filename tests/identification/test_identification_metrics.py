@@ -285,3 +285,20 @@ def test_fit_figures_refuse_channel_first_arrays_and_nan_initial_states():
         metrics.compare(m, exp, x0=[np.nan])
     with pytest.raises(DimensionError, match="x0 has 2 values but the model has 1 states"):
         metrics.compare(m, exp, x0=[0.0, 1.0])
+
+
+def test_results_read_well_in_a_notebook():
+    """A model's repr is a one-line summary, and an ARX result passed for a model says what to pass."""
+    from sysid import arx, subspace
+
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal((400, 1))
+    y = np.convolve(u[:, 0], [0.0, 1.0, 0.5])[:400, None] + 0.01 * rng.standard_normal((400, 1))
+    e = Experiment(u=u, y=y, dt=0.1)
+    m = subspace.n4sid(e, 2)
+    text = repr(m)
+    assert "\n" not in text and len(text) < 300 and text.startswith("IdentifiedModel(method='moesp', nx=2")
+    assert "stable=True" in text and "'estimation'" in text
+    res = arx.arx(e, 1, 2, 1)
+    with pytest.raises(OptionError, match="got ARXResult; pass its .model"):
+        metrics.compare(res, e)

@@ -40,7 +40,7 @@ def test_plants_describes_one_with_sources_and_poles(capsys):
     oil = [p for p in d["poles"] if 400 < abs(p["im"]) < 500]
     assert oil and abs(oil[0]["abs"] - 460.25) / 460.25 < 0.01
     code, out, _ = run(capsys, ["plants", "servo_cylinder"])
-    assert code == 0 and "parameters:" in out and "seed 002" in out
+    assert code == 0 and "parameters (source" in out and "seed 002" in out
 
 
 def test_generate_writes_a_reproducible_dataset(capsys, tmp_path):

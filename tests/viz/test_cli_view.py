@@ -94,4 +94,4 @@ def test_without_vulkan_the_render_refuses_in_one_line(capsys, files, monkeypatc
 def test_help_has_an_example(capsys):
     with pytest.raises(SystemExit):
         main(["view", "--help"])
-    assert "sysid view runs/latest --screenshot" in capsys.readouterr().out
+    assert "sysid view runs/demo --screenshot" in capsys.readouterr().out
