@@ -446,13 +446,19 @@ def whiteness_test(
     """Test innovations for whiteness.
 
     With ``S`` the innovations are first normalised, ``w_k = L_k^-1 nu_k`` with ``S_k = L_k L_k^T``,
-    so that under the hypothesis every channel is a unit-variance white sequence independent of
-    the others. The normalised autocorrelation of channel ``i`` at lag ``j`` is
+    so that under the hypothesis every channel is a zero-mean, unit-variance white sequence
+    independent of the others. The autocorrelation of channel ``i`` at lag ``j`` is the sample
+    autocorrelation of Box and Jenkins, normalised by the whole record's power (the mean is not
+    removed: the hypothesis includes a zero mean, so a biased filter fails the test):
 
-    ``rho_i(j) = sum_k w_i(k) w_i(k+j) / sqrt(sum_k w_i(k)^2 sum_k w_i(k+j)^2)``
+    ``rho_i(j) = sum_{k=0}^{N-1-j} w_i(k) w_i(k+j) / sum_{k=0}^{N-1} w_i(k)^2``
 
-    (sums over ``k = 0 .. N-1-j``; BLK 2001 sec. 5.4.2, time-average autocorrelation, here per
-    channel).
+    It has variance ``(N - j) / N^2`` under the hypothesis, which the Ljung-Box statistic
+    ``Q = N (N + 2) sum_{j=1}^{L} rho(j)^2 / (N - j) ~ chi2(L)`` corrects for (Ljung & Box,
+    Biometrika 65(2), 1978, eq. 2.1). Normalising each lag by its own overlapping samples, the
+    time-average autocorrelation of BLK 2001 sec. 5.4.2, has variance ``1 / (N - j)`` instead; fed
+    to the same ``Q`` it counts the small-sample correction twice, and rejected white noise at a
+    nominal 5 % in 20 % of records of 50 samples.
 
     Parameters
     ----------
@@ -489,11 +495,10 @@ def whiteness_test(
     else:
         w = e
     acf = np.empty((L, ny))
+    power = np.sum(w * w, axis=0)
     for j in range(1, L + 1):
-        a, b = w[:-j], w[j:]
-        den = np.sqrt(np.sum(a * a, axis=0) * np.sum(b * b, axis=0))
         with np.errstate(invalid="ignore", divide="ignore"):
-            acf[j - 1] = np.where(den > 0, np.sum(a * b, axis=0) / den, 0.0)
+            acf[j - 1] = np.where(power > 0, np.sum(w[:-j] * w[j:], axis=0) / power, 0.0)
     z = float(scipy.stats.norm.isf((1.0 - lv) / 2.0))
     bound = z / math.sqrt(N)
     outside = np.mean(np.abs(acf) > bound, axis=0)

@@ -200,3 +200,102 @@ def test_a_channel_first_whiteness_record_is_named():
         whiteness_test(np.zeros((2, 100)))
     with pytest.raises(DataError, match=r"at least 8 samples, got 3$"):
         whiteness_test(np.zeros((3, 2)))
+
+
+def _reject_rate(N: int, ny: int, L: int, reps: int, seed: int) -> float:
+    rng = np.random.default_rng(seed)
+    return float(np.mean([not whiteness_test(rng.standard_normal((N, ny)), lags=L).passed for _ in range(reps)]))
+
+
+def test_whiteness_test_has_its_nominal_size_on_short_records():
+    """White noise is rejected about as often as the 5 % level says, down to 50 samples.
+
+    Ljung-Box's N (N + 2) / (N - j) weights correct the variance (N - j) / N^2 of the sample
+    autocorrelation normalised by the record's power. With each lag normalised by its own
+    overlap the variance is 1 / (N - j), the correction counts twice: the earlier code rejected
+    white noise in 20 % of 50-sample records, 14 % at 200, and 23.5 % family-wise for four
+    channels at 200. Measured now (Ljung-Box's chi-square approximation is a little liberal when
+    the lags are a large share of the record, more so in the Bonferroni tail of four channels):
+    6.4 % at N = 50 (12 lags), 6.9 % at 200 (25 lags), family-wise 9.2 % for four channels at 200
+    and 6.2 % at 1000.
+    """
+    assert 0.03 <= _reject_rate(50, 1, 12, 2000, 0) <= 0.085
+    assert 0.03 <= _reject_rate(200, 1, 25, 1500, 1) <= 0.09
+    assert 0.02 <= _reject_rate(200, 4, 25, 1000, 2) <= 0.12  # family-wise, Bonferroni over channels
+    assert 0.02 <= _reject_rate(1000, 4, 25, 600, 3) <= 0.09
+
+
+def test_ljung_box_statistic_and_p_value_by_hand():
+    """Q = N (N + 2) sum_j r_j^2 / (N - j) with r_j the sample autocorrelation (np.correlate), p = chi2.sf(Q, L)."""
+    import scipy.stats
+
+    rng = np.random.default_rng(11)
+    w = rng.standard_normal(60)
+    w[1:] += 0.4 * w[:-1]  # correlated: a p-value well inside (0, 1)
+    L, N = 8, w.size
+    full = np.correlate(w, w, "full")[N - 1:]  # sum_k w_k w_{k+j}, j = 0, 1, ...
+    r = full[1 : L + 1] / full[0]
+    Q = N * (N + 2) * np.sum(r**2 / (N - np.arange(1, L + 1)))
+    t = whiteness_test(w[:, None], lags=L)
+    assert_allclose(t.acf[:, 0], r, rtol=1e-12)
+    assert t.ljung_box[0] == pytest.approx(Q, rel=1e-12)
+    assert t.p_value[0] == pytest.approx(scipy.stats.chi2.sf(Q, L), rel=1e-10)
+    assert 1e-6 < t.p_value[0] < 0.05  # measured 1.3e-4
+
+
+def test_whitening_by_a_constant_covariance_equals_the_per_sample_path():
+    rng = np.random.default_rng(5)
+    S = np.array([[2.0, 0.7, 0.1], [0.7, 1.0, -0.3], [0.1, -0.3, 0.5]])
+    e = rng.standard_normal((120, 3)) @ np.linalg.cholesky(S).T
+    a = whiteness_test(e, S)
+    b = whiteness_test(e, np.repeat(S[None], 120, axis=0))
+    assert_allclose(a.acf, b.acf, rtol=1e-12, atol=1e-15)
+    # and it is the whitening L^-1 e (S = L L^T), not some other square root
+    w = np.linalg.solve(np.linalg.cholesky(S), e.T).T
+    assert_allclose(a.acf, whiteness_test(w).acf, rtol=1e-12, atol=1e-15)
+
+
+def test_nis_and_nees_bands_are_the_two_sided_chi2_quantiles():
+    import scipy.stats
+
+    rng = np.random.default_rng(2)
+    N, n = 400, 3
+    e = rng.standard_normal((N, n))
+    t = nis_test(e, np.eye(n))
+    assert t.band == pytest.approx(chi2_band(n, level=0.95, n_samples=N), rel=1e-12)
+    assert t.band[0] == pytest.approx(scipy.stats.chi2.ppf(0.025, n * N) / N, rel=1e-12)
+    x = np.cumsum(0.1 * rng.standard_normal((N, n)), axis=0)  # correlated errors: fewer effective samples
+    k = nees_test(x, np.zeros((N, n)), np.eye(n))
+    ne = k.effective_samples
+    assert ne < N / 5
+    assert k.band == pytest.approx((scipy.stats.chi2.ppf(0.025, n * ne) / ne, scipy.stats.chi2.isf(0.025, n * ne) / ne),
+                                   rel=1e-12)  # fmt: skip
+
+
+def test_autocorrelation_time_against_a_direct_geyer_sum():
+    """Geyer's initial positive sequence from np.correlate (linear, not circular, autocovariance)."""
+    rng = np.random.default_rng(7)
+    x = np.empty(100)
+    x[0] = rng.standard_normal()
+    for k in range(1, 100):
+        x[k] = 0.95 * x[k - 1] + rng.standard_normal()
+    d = x - x.mean()
+    rho = np.correlate(d, d, "full")[99:] / np.dot(d, d)
+    tau = -1.0
+    for m in range(50):
+        g = rho[2 * m] + rho[2 * m + 1]
+        if g <= 0:
+            break
+        tau += 2 * g
+    assert autocorrelation_time(x) == pytest.approx(tau, rel=1e-12)
+
+
+def test_stationary_covariance_of_a_non_normal_model():
+    """P = A P A^T + Q, from vec(P) = (I - A (x) A)^-1 vec(Q): the transposed equation differs for non-normal A."""
+    from estimators.kalman import LinearGaussianModel, stationary_covariance
+
+    A = np.array([[0.9, 1.0], [0.0, 0.5]])
+    Q = np.array([[0.2, 0.05], [0.05, 0.1]])
+    m = LinearGaussianModel(A=A, B=np.zeros((2, 0)), C=np.eye(2), Q=Q, R=np.eye(2), dt=1.0)
+    P_ref = np.linalg.solve(np.eye(4) - np.kron(A, A), Q.ravel()).reshape(2, 2)
+    assert_allclose(stationary_covariance(m), P_ref, rtol=1e-10)
