@@ -10,6 +10,9 @@ of +/- 2 cm/s): within 10 % of the ideal up to 1 Hz (1.4 / 4.3 / 9.2 % at 0.25 /
 0-15 Hz, is not met (:func:`test_acceptance_emulation_within_10_percent_to_15_hz`, a strict xfail),
 and :func:`test_why_15_hz_is_out_of_reach` shows why: at 15 Hz the ideal body moves 0.65 % of
 the wheel, so a 10 % emulation needs the deflection to track its reference to 0.065 %.
+``test_quarter_car_oracle.py`` measures the other side: a law with the plant's exact equations
+meets the acceptance (0.23 % to 15 Hz), and the same law with its valve flow gain 1 % off errs
+30 % at 15 Hz.
 """
 
 from __future__ import annotations
