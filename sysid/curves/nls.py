@@ -10,9 +10,11 @@ ordinary least-squares problem (variable projection, Golub & Pereyra, SIAM J. Nu
 ``n_starts`` grid points. The lowest final cost wins; ties keep the earlier start.
 
 Robust losses (``soft_l1``, ``huber``, ``cauchy``, ``arctan`` with scale ``f_scale``) down-weight
-outliers. Their covariance is the M-estimator sandwich ``A^-1 B A^-1 n/(n-k)`` with
-``A = J^T W J``, ``B = J^T diag(w_i^2 r_i^2) J`` and IRLS weights ``w_i = rho'(r_i^2/f^2)``
-(Huber & Ronchetti, *Robust Statistics*, 2nd ed., 2009, sec. 7.6).
+outliers. Their covariance is the M-estimator sandwich ``A^-1 B A^-1 n/(n-k)`` with the
+influence ``psi_i = w_i r_i`` (IRLS weights ``w_i = rho'(r_i^2/f^2)``), ``B = J^T diag(psi_i^2)
+J`` and ``A = J^T diag(psi'_i) J`` (Huber & Ronchetti, *Robust Statistics*, 2nd ed., 2009, sec.
+7.6). Where a redescending loss (cauchy, arctan) has points beyond its scale, ``psi'`` is negative
+there and ``A`` may be indefinite; then ``A = mean(psi') J^T J``, Huber's scalar form.
 """
 
 from __future__ import annotations
@@ -313,6 +315,21 @@ def _irls_weights(r: NDArray[np.float64], loss: str, f_scale: float) -> NDArray[
     return 1.0 / (1.0 + z * z)  # arctan
 
 
+def _psi_prime(r: NDArray[np.float64], loss: str, f_scale: float) -> NDArray[np.float64]:
+    """``d psi / dr = rho'(z) + 2 z rho''(z)`` at ``z = (r/f_scale)^2``, with ``psi(r) = rho'(z) r``
+    the influence function of scipy's loss ``f_scale^2 rho(z) / 2``: the bread of the M-estimator
+    sandwich (Huber & Ronchetti 2009, sec. 7.6). It falls to 0 beyond the scale for huber and below
+    0 there for the redescending cauchy and arctan."""
+    z = (r / f_scale) ** 2
+    if loss == "soft_l1":
+        return (1.0 + z) ** -1.5
+    if loss == "huber":
+        return np.where(z <= 1.0, 1.0, 0.0)
+    if loss == "cauchy":
+        return (1.0 - z) / (1.0 + z) ** 2
+    return (1.0 - 3.0 * z * z) / (1.0 + z * z) ** 2  # arctan
+
+
 def fit_friction(
     velocity: ArrayLike,
     torque: ArrayLike,
@@ -461,13 +478,25 @@ def fit_friction(
     if loss == "linear":
         cov = covariance_from_jacobian(J, float(r @ r) / dof, free, what=f"friction fit ({model})")
     else:
-        wts = _irls_weights(r, loss, f_scale)
-        Jr = J * (wts * r)[:, None]
-        # bread A = J^T W J = Jw^T Jw with Jw = sqrt(W) J; meat B = sum w_i^2 r_i^2 J_i J_i^T, dof-corrected
-        Jw = J * np.sqrt(wts)[:, None]
-        cov = covariance_from_jacobian(
-            Jw, 1.0, free, meat=Jr.T @ Jr * n / dof, what=f"friction fit ({model})"
-        )
+        # the M-estimator sandwich A^-1 B A^-1 (Huber & Ronchetti 2009, sec. 7.6): meat B = sum
+        # psi_i^2 J_i J_i^T (dof-corrected), bread A = J^T diag(psi') J. (The IRLS weight psi/r in
+        # place of psi' made every robust interval 20-50 % too narrow: psi' is below it everywhere.)
+        Jr = J * (_irls_weights(r, loss, f_scale) * r)[:, None]
+        meat = Jr.T @ Jr * n / dof
+        dpsi = _psi_prime(r, loss, f_scale)
+        what = f"friction fit ({model}, loss {loss})"
+        if np.all(dpsi >= 0.0):
+            cov = covariance_from_jacobian(J * np.sqrt(dpsi)[:, None], 1.0, free, meat=meat, what=what)
+        else:
+            # a redescending loss with points beyond its scale: the per-point bread can be indefinite,
+            # so Huber's scalar form with the mean slope, A = mean(psi') J^T J (same reference)
+            kappa = float(np.mean(dpsi))
+            if not kappa > 0.0:
+                raise IdentificationError(
+                    f"{what}: most points lie beyond the loss's scale f_scale={f_scale:g} (mean psi' {kappa:.3g} "
+                    "<= 0), so the fit has no covariance; give a larger f_scale"
+                )
+            cov = covariance_from_jacobian(J, 1.0, free, meat=meat, what=what) / kappa**2
     info = {
         "starts": len(starts),
         "cost": float(best.cost),
