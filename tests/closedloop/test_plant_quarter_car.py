@@ -166,7 +166,8 @@ def test_why_15_hz_is_out_of_reach(car):
 
 
 @pytest.mark.xfail(strict=True, reason="not met: the emulation reaches 10 % to 1 Hz only (561 % at 15 Hz); see "
-                   "test_why_15_hz_is_out_of_reach")  # fmt: skip
+                   "test_why_15_hz_is_out_of_reach and test_quarter_car_oracle.py (an exact actuator model would "
+                   "meet it; 1 % of flow-gain error does not)")  # fmt: skip
 def test_acceptance_emulation_within_10_percent_to_15_hz(emulated):
     _, tr = emulated
     assert tr.max_error(15.0) <= 0.10
