@@ -30,6 +30,10 @@ flow gain ``sqrt(Ps - sgn(xv) pL)`` moves by about that over the loads the road 
 integrator of ``G_ref`` leaks at :data:`LEAK` (a high-pass at 0.003 Hz: measured accelerations
 integrate noise and bias into a drifting reference otherwise).
 
+This linear design emulates the damper to about 1 Hz, with the rig's sensors too. To 15 Hz the
+actuator's force must be right to 1.8 %, which takes the car's physics identified grey-box and a
+predictive inner loop on it: :mod:`sysid.closedloop.skyhook_mpc` (with ideal sensors only).
+
 The emulation is judged on the nonlinear plant (:func:`emulation_run`, :func:`transmissibility`)
 by the transmissibility of the emulated damper, body over wheel motion, against the ideal one,
 from a periodic multisine road (:func:`road_multisine`): discrete Fourier coefficients of the

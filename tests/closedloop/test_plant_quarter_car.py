@@ -7,12 +7,11 @@ emulated damper's transmissibility ``Zs/Zu`` against the ideal ``ks / (ms s^2 + 
 What it reaches, measured (ideal sensors; 6 periods of a 4 s, 0.25-20 Hz road-velocity multisine
 of +/- 2 cm/s): within 10 % of the ideal up to 1 Hz (1.4 / 4.3 / 9.2 % at 0.25 / 0.5 / 1 Hz),
 13 % at 1.5 Hz, 21 % at 2 Hz, 90 % at 3 Hz and 561 % at 15 Hz. The issue's acceptance, 10 % over
-0-15 Hz, is not met (:func:`test_acceptance_emulation_within_10_percent_to_15_hz`, a strict xfail),
-and :func:`test_why_15_hz_is_out_of_reach` shows why: at 15 Hz the ideal body moves 0.65 % of
-the wheel, so a 10 % emulation needs the deflection to track its reference to 0.065 %.
-``test_quarter_car_oracle.py`` measures the other side: a law with the plant's exact equations
-meets the acceptance (0.23 % to 15 Hz), and the same law with its valve flow gain 1 % off errs
-30 % at 15 Hz.
+0-15 Hz, is out of this linear design's reach, and :func:`test_why_15_hz_is_out_of_reach` shows
+why: at 15 Hz the ideal body moves 0.65 % of the wheel, so a 10 % emulation needs the deflection
+to track its reference to 0.065 %. The acceptance is met by a predictive inner loop on the car's
+physics identified grey-box from the same records (``test_skyhook_mpc.py``: 0.9 % to 15 Hz with
+ideal sensors; it does not work with the rig's noisy ones).
 """
 
 from __future__ import annotations
@@ -165,12 +164,12 @@ def test_why_15_hz_is_out_of_reach(car):
     assert gain_swing > 0.17 and force_tol * flow_share / 0.2 < 2e-3
 
 
-@pytest.mark.xfail(strict=True, reason="not met: the emulation reaches 10 % to 1 Hz only (561 % at 15 Hz); see "
-                   "test_why_15_hz_is_out_of_reach and test_quarter_car_oracle.py (an exact actuator model would "
-                   "meet it; 1 % of flow-gain error does not)")  # fmt: skip
-def test_acceptance_emulation_within_10_percent_to_15_hz(emulated):
+def test_the_linear_inner_loop_does_not_reach_15_hz(emulated):
+    """The design on the identified linear model stays far from the acceptance at 15 Hz (measured
+    561 %); the acceptance is met by the predictive loop on the identified physics
+    (``test_skyhook_mpc.py``)."""
     _, tr = emulated
-    assert tr.max_error(15.0) <= 0.10
+    assert tr.max_error(15.0) > 1.0
 
 
 @pytest.mark.parametrize(
