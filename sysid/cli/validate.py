@@ -15,7 +15,11 @@ The papers' designs (:mod:`sysid.closedloop.plant_designs`) run as the generic o
 - ``skyhook`` is run over a periodic road (``--duration`` seconds of a +/- ``--amplitude`` m/s
   road-velocity multisine, default 24 s and 2 cm/s; the reference is unused): the closed-loop fit
   compares the plant's deflection with the model's under the same road, and the figures add the
-  emulated damper's ``transmissibility`` against the ideal inertial damper.
+  emulated damper's ``transmissibility`` against the ideal inertial damper;
+- ``skyhook-mpc`` runs the same way, with the car's physics identified grey-box from the rig's
+  records (``--set seed=N``) as the law's model: the model loop is that identified car under the
+  same road and noise. The model file gives only the sample time. It reaches 15 Hz with
+  ``--ideal-sensors``; the rig's sensor noise defeats it (:mod:`sysid.closedloop.skyhook_mpc`).
 
 For a plant with a closed-loop case (:data:`sysid.closedloop.cases.CASES`) whose loop is the one
 asked for, the nonlinear loop starts in the steady state that holds the controlled output at the
@@ -25,6 +29,7 @@ reference's first level (:func:`sysid.closedloop.cases.start_state`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -61,6 +66,8 @@ EXAMPLE = """examples:
   sysid validate vane.json --plant rotary_vane --controller flatness --input U --controlled psi \\
       --amplitude 0.2 --duration 4 -o vane_flat.json
   sysid validate car.json --plant quarter_car --controller skyhook --input i --controlled d -o sky.json
+  sysid validate car.json --plant quarter_car --controller skyhook-mpc --input i --controlled d \\
+      --ideal-sensors -o sky15.json
   sysid validate pump.json --plant swashplate_pump --controller pid-de --input V --controlled theta \\
       --set maxiter=4 -o pump_de.json
 
@@ -199,8 +206,9 @@ def _auto_duration(model: IdentifiedModel, law: Any) -> float:
 def _print(args: argparse.Namespace, summary: dict[str, Any], law: Any, plant_name: str) -> None:
     verdict = "VALIDATED" if summary["validated"] else "NOT VALIDATED"
     ctl = list(summary["closed_loop_fit"])
+    signal = "road multisine" if "transmissibility" in summary else args.reference
     print(
-        f"{args.model} on {plant_name} with {args.controller} ({args.reference}, {summary['samples']} samples at "
+        f"{args.model} on {plant_name} with {args.controller} ({signal}, {summary['samples']} samples at "
         f"dt={summary['dt']:g} s): {verdict} -> {args.output}"
     )
 
@@ -240,7 +248,7 @@ def _case(plant: Any, inputs: tuple[str, ...], controlled: tuple[str, ...]) -> L
 
 
 def _skyhook_run(
-    args: argparse.Namespace, model: IdentifiedModel, plant: Any, law: Controller, sensors: Any
+    args: argparse.Namespace, model: IdentifiedModel, plant: Any, law: Any, sensors: Any
 ) -> tuple[Any, dict[str, Any], dict[str, Any]]:
     """The emulation over a periodic road: plant and model loops scored, and the transmissibility."""
     duration = 24.0 if args.duration is None else args.duration
@@ -252,13 +260,20 @@ def _skyhook_run(
     road = road_multisine(dt=law.dt, period=period, periods=periods, amplitude=amplitude, seed=args.seed)
     progress(f"running the emulation on {plant.name} over a {road.N * road.dt:.4g} s road ...")
     prun = emulation_run(plant, law, road, sensors=sensors, seed=args.seed)
-    dist = {k: v for k, v in road.disturbance()[0].items() if k in model.input_names}
-    at = {k: v for k, v in road.disturbance()[1].items() if k in dist}
-    mrun = simulate_model(model, law, np.full((road.N, 1), float(law.r0[0])), disturbance=dist,
-                          disturbance_at_samples=at or None, sensors=sensors, seed=args.seed,
-                          input_limits=plant.input_limits[[plant.index("input", "i")]])  # fmt: skip
-    cl = closed_loop(model, law)
-    poles = np.linalg.eigvals(np.asarray(cl.A))
+    if law.kind == "skyhook-mpc":
+        # the model the law was designed on is the identified car itself: the same road, noise and law
+        from plants.quarter_car import QuarterCar
+
+        mrun = dataclasses.replace(emulation_run(QuarterCar(law.params), law, road, sensors=sensors, seed=args.seed),
+                                   system="model")  # fmt: skip
+        poles = None
+    else:
+        dist = {k: v for k, v in road.disturbance()[0].items() if k in model.input_names}
+        at = {k: v for k, v in road.disturbance()[1].items() if k in dist}
+        mrun = simulate_model(model, law, np.full((road.N, 1), float(law.r0[0])), disturbance=dist,
+                              disturbance_at_samples=at or None, sensors=sensors, seed=args.seed,
+                              input_limits=plant.input_limits[[plant.index("input", "i")]])  # fmt: skip
+        poles = np.linalg.eigvals(np.asarray(closed_loop(model, law).A))
     res = score(prun, mrun, threshold=args.threshold, design_poles=poles, controller=law)
     extra: dict[str, Any] = {}
     if prun.completed:
@@ -330,7 +345,7 @@ def run(args: argparse.Namespace) -> int:
     law = DESIGNS[args.controller](model, plant, request)
     rd = plant.rig_defaults
     sensors = None if args.ideal_sensors or rd is None else dict(rd.sensors)
-    if getattr(law, "kind", "") == "skyhook":
+    if getattr(law, "kind", "") in ("skyhook", "skyhook-mpc"):
         res, extra, ref_desc = _skyhook_run(args, model, plant, law, sensors)
     else:
         case = _case(plant, inputs, controlled)

@@ -11,6 +11,11 @@ skyhook    quarter_car       skyhook emulation, ``d_ref = G_ref(s) a_u`` tracked
                              loop designed on the identified actuator model (:mod:`.skyhook`);
                              the model needs inputs ``i, vr`` and outputs ``d, a_s, a_u, F``;
                              params ``zeta``
+skyhook-   quarter_car       the same emulation to 15 Hz: the car's physics identified grey-box
+mpc                          from the rig's records (:func:`.skyhook_mpc.fit_car`, from the plant's
+                             datasheet) and a predictive inner loop on it (:mod:`.skyhook_mpc`);
+                             the model gives the sample time; params ``zeta``, ``seed`` (of the
+                             records). Ideal sensors only: the rig's noise defeats it
 pid-de     swashplate_pump   PID tuned by differential evolution on the 10 deg step at three
                              pump pressures (:mod:`.de_tuning`); params ``pressures`` (MPa,
                              comma-separated), ``popsize``, ``maxiter``, ``seed``
@@ -105,6 +110,30 @@ def _skyhook(model: Model, plant: Plant, q: DesignRequest) -> Any:
     return design_skyhook(model, plant, zeta=zeta, u_limits=q.u_limits).controller
 
 
+def _skyhook_mpc(model: Model, plant: Plant, q: DesignRequest) -> Any:
+    from sysid._lti import check_int
+    from sysid.closedloop import skyhook_mpc as mpc
+    from sysid.closedloop.controllers import _sys_of
+    from sysid.closedloop.skyhook import skyhook_records
+
+    if tuple(q.inputs) != ("i",) or tuple(q.controlled) != ("d",) or set(q.measured) not in ({"d"}, set(mpc.MEASURED)):
+        raise OptionError(
+            f"the predictive skyhook drives i, controls d and measures {', '.join(mpc.MEASURED)}; got inputs "
+            f"{list(q.inputs)}, measured {list(q.measured)}, controlled {list(q.controlled)}"
+        )
+    p = dict(q.params)
+    zeta = _number(p, "zeta", 0.7)
+    try:
+        seed = check_int("--set seed", int(p.get("seed", "0")), 0)
+    except ValueError:
+        raise OptionError(f"--set seed={p['seed']!r} must be a non-negative integer") from None
+    dt = float(_sys_of(model)[0].dt)
+    # the car's physics, identified from the rig's records, starting from the plant's datasheet
+    fit = mpc.fit_car(plant, skyhook_records(plant, seed=seed), plant.params)  # type: ignore[arg-type]
+    sub = max(1, math.ceil(dt / plant.integrator.max_step - 1e-9))
+    return mpc.PredictiveSkyhookLaw(fit.params, dt, substeps=sub, zeta=zeta, u_limits=q.u_limits, fit=fit.summary())
+
+
 def _pid_de(model: Model, plant: Plant, q: DesignRequest) -> Any:
     p = dict(q.params)
     _siso(q, "pid-de")
@@ -143,6 +172,9 @@ for _d in (
            plants=("rotary_vane",), params=("friction", "leakage", "crossover", "w_eps")),
     Design("skyhook", "skyhook emulation: G_ref(s) reference from a_u, inner loop on the identified actuator model",
            _skyhook, plants=("quarter_car",), params=("zeta",)),
+    Design("skyhook-mpc", "skyhook emulation to 15 Hz: a predictive inner loop on the car's physics identified "
+           "grey-box from the rig's records (ideal sensors: the rig's noise defeats it)", _skyhook_mpc,
+           plants=("quarter_car",), params=("zeta", "seed")),
     Design("pid-de", "PID tuned by differential evolution on the 10 deg step at three pump pressures", _pid_de,
            plants=("swashplate_pump",), params=("pressures", "popsize", "maxiter", "seed")),
 ):  # fmt: skip

@@ -243,6 +243,8 @@ class PredictiveSkyhookLaw:
         Skyhook damping ratio.
     u_limits : array_like, shape (1, 2), optional
         Current limits [A] (default the valve's +/- 20 mA).
+    fit : mapping, optional
+        How ``params`` were identified (:meth:`CarFit.summary`), for reports.
     """
 
     params: QuarterCarParams
@@ -250,6 +252,7 @@ class PredictiveSkyhookLaw:
     substeps: int = 3
     zeta: float = 0.7
     u_limits: Array = field(default_factory=lambda: np.array([[-0.02, 0.02]]))
+    fit: Mapping[str, Any] = field(default_factory=dict)
     inputs: tuple[str, ...] = ("i",)
     measured: tuple[str, ...] = MEASURED
     controlled: tuple[str, ...] = ("d",)
@@ -266,6 +269,7 @@ class PredictiveSkyhookLaw:
         lim = chk.limits("u_limits", self.u_limits, 1)
         lim.setflags(write=False)
         set_(self, "u_limits", lim)
+        set_(self, "fit", MappingProxyType(dict(self.fit)))
 
     @property
     def u0(self) -> Array:
@@ -292,7 +296,7 @@ class PredictiveSkyhookLaw:
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "dt": self.dt, "substeps": self.substeps, "zeta": self.zeta, "horizon": 2,
-                "moves": 2, "params": dataclasses.asdict(self.params)}  # fmt: skip
+                "moves": 2, "params": dataclasses.asdict(self.params), "fit": dict(self.fit)}  # fmt: skip
 
 
 class _LawState:

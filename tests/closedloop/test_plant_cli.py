@@ -76,6 +76,21 @@ def test_skyhook(files, tmp_path, capsys):
     assert code == 1 and out["validated"] is False
 
 
+def test_skyhook_mpc(files, tmp_path, capsys):
+    """The 15 Hz emulation from the command line: the car's physics identified from the rig's records,
+    the predictive law on it, scored against that identified car under the same road."""
+    code, out = _run(capsys, files["car"], "--plant", "quarter_car", "--controller", "skyhook-mpc", "--input", "i",
+                     "--controlled", "d", "--ideal-sensors", "-o", str(tmp_path / "r.json"))  # fmt: skip
+    t = out["transmissibility"]
+    # measured: within 10 % of the ideal damper to the road's last line (20 Hz), 0.9 % at most to
+    # 15 Hz; the identified car predicts the plant's deflection (closed-loop fit 99.9 %)
+    assert code == 0 and out["validated"] and out["stable"]
+    assert t["max_error_15Hz"] <= 0.10 and t["band_10pct"] == pytest.approx(20.0)
+    assert out["closed_loop_fit"]["d"] >= 90.0
+    report = json.loads(open(tmp_path / "r.json").read())
+    assert report["controller"]["kind"] == "skyhook-mpc" and set(report["controller"]["fit"]["params"]) >= {"gamma"}
+
+
 def test_pid_de(files, tmp_path, capsys):
     code, out = _run(capsys, files["pump"], "--plant", "swashplate_pump", "--controller", "pid-de", "--amplitude",
                      "0.035", "--set", "maxiter=2", "--set", "popsize=3", "-o", str(tmp_path / "r.json"))  # fmt: skip
