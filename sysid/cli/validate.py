@@ -18,8 +18,9 @@ The papers' designs (:mod:`sysid.closedloop.plant_designs`) run as the generic o
   emulated damper's ``transmissibility`` against the ideal inertial damper;
 - ``skyhook-mpc`` runs the same way, with the car's physics identified grey-box from the rig's
   records (``--set seed=N``) as the law's model: the model loop is that identified car under the
-  same road and noise. The model file gives only the sample time. It reaches 15 Hz with
-  ``--ideal-sensors``; the rig's sensor noise defeats it (:mod:`sysid.closedloop.skyhook_mpc`).
+  same road and noise. The model file gives only the sample time. Its state comes from a
+  Kalman filter told the rig's sensors. It reaches 15 Hz with ``--ideal-sensors`` and 12.5 Hz
+  with the rig's sensors (:mod:`sysid.closedloop.skyhook_mpc`).
 
 For a plant with a closed-loop case (:data:`sysid.closedloop.cases.CASES`) whose loop is the one
 asked for, the nonlinear loop starts in the steady state that holds the controlled output at the

@@ -25,8 +25,8 @@ The rig plants and the source papers' lessons:
   force-loop zeros, the P breakaway gain, the PID coefficient equations);
 - :mod:`sysid.closedloop.flatness`: the rotary vane's flatness-based feedforward;
 - :mod:`sysid.closedloop.skyhook`: the quarter car's skyhook emulation and its transmissibility;
-- :mod:`sysid.closedloop.skyhook_mpc`: the same emulation to 15 Hz, a predictive inner loop on the
-  car's physics identified grey-box (:func:`~sysid.closedloop.skyhook_mpc.fit_car`);
+- :mod:`sysid.closedloop.skyhook_mpc`: the same emulation to 15 Hz, a predictive inner loop with a
+  Kalman filter on the car's physics identified grey-box (:func:`~sysid.closedloop.skyhook_mpc.fit_car`);
 - :mod:`sysid.closedloop.de_tuning`: the pump's PID tuned by differential evolution;
 - :mod:`sysid.closedloop.plant_designs`: registers ``flatness``, ``skyhook`` and ``pid-de``.
 """

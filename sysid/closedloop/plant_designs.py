@@ -14,8 +14,8 @@ skyhook    quarter_car       skyhook emulation, ``d_ref = G_ref(s) a_u`` tracked
 skyhook-   quarter_car       the same emulation to 15 Hz: the car's physics identified grey-box
 mpc                          from the rig's records (:func:`.skyhook_mpc.fit_car`, from the plant's
                              datasheet) and a predictive inner loop on it (:mod:`.skyhook_mpc`);
-                             the model gives the sample time; params ``zeta``, ``seed`` (of the
-                             records). Ideal sensors only: the rig's noise defeats it
+                             its state from a Kalman filter told the rig's sensors; the model
+                             gives the sample time; params ``zeta``, ``seed`` (of the records)
 pid-de     swashplate_pump   PID tuned by differential evolution on the 10 deg step at three
                              pump pressures (:mod:`.de_tuning`); params ``pressures`` (MPa,
                              comma-separated), ``popsize``, ``maxiter``, ``seed``
@@ -131,7 +131,9 @@ def _skyhook_mpc(model: Model, plant: Plant, q: DesignRequest) -> Any:
     # the car's physics, identified from the rig's records, starting from the plant's datasheet
     fit = mpc.fit_car(plant, skyhook_records(plant, seed=seed), plant.params)  # type: ignore[arg-type]
     sub = max(1, math.ceil(dt / plant.integrator.max_step - 1e-9))
-    return mpc.PredictiveSkyhookLaw(fit.params, dt, substeps=sub, zeta=zeta, u_limits=q.u_limits, fit=fit.summary())
+    sensors = dict(plant.rig_defaults.sensors) if plant.rig_defaults is not None else {}
+    return mpc.PredictiveSkyhookLaw(fit.params, dt, substeps=sub, zeta=zeta, u_limits=q.u_limits, fit=fit.summary(),
+                                    sensors={n: sn for n, sn in sensors.items() if n in mpc.MEASURED})  # fmt: skip
 
 
 def _pid_de(model: Model, plant: Plant, q: DesignRequest) -> Any:
@@ -172,8 +174,8 @@ for _d in (
            plants=("rotary_vane",), params=("friction", "leakage", "crossover", "w_eps")),
     Design("skyhook", "skyhook emulation: G_ref(s) reference from a_u, inner loop on the identified actuator model",
            _skyhook, plants=("quarter_car",), params=("zeta",)),
-    Design("skyhook-mpc", "skyhook emulation to 15 Hz: a predictive inner loop on the car's physics identified "
-           "grey-box from the rig's records (ideal sensors: the rig's noise defeats it)", _skyhook_mpc,
+    Design("skyhook-mpc", "skyhook emulation to 15 Hz: a predictive inner loop with a Kalman filter on the car's "
+           "physics identified grey-box from the rig's records", _skyhook_mpc,
            plants=("quarter_car",), params=("zeta", "seed")),
     Design("pid-de", "PID tuned by differential evolution on the 10 deg step at three pump pressures", _pid_de,
            plants=("swashplate_pump",), params=("pressures", "popsize", "maxiter", "seed")),

@@ -32,7 +32,8 @@ integrate noise and bias into a drifting reference otherwise).
 
 This linear design emulates the damper to about 1 Hz, with the rig's sensors too. To 15 Hz the
 actuator's force must be right to 1.8 %, which takes the car's physics identified grey-box and a
-predictive inner loop on it: :mod:`sysid.closedloop.skyhook_mpc` (with ideal sensors only).
+predictive inner loop on it, with a Kalman filter for the state: :mod:`sysid.closedloop.skyhook_mpc`
+(15 Hz with ideal sensors, 12.5 Hz with the rig's).
 
 The emulation is judged on the nonlinear plant (:func:`emulation_run`, :func:`transmissibility`)
 by the transmissibility of the emulated damper, body over wheel motion, against the ideal one,

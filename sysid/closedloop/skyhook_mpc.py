@@ -16,24 +16,31 @@ linear model's 2.8 % does not give. This module gets there in two steps:
    one of them has to be given. On the workbench's records every parameter the law is sensitive to
    comes out within 0.1 % (standard errors 0.005-0.06 %).
 2. :class:`PredictiveSkyhookLaw`: the inner loop, a :class:`~sysid.closedloop.runner.ControlLaw`.
-   At every sample it rebuilds the full state from the measured outputs (``d, a_s, a_u``, tyre
-   deflection, ``F``): the load pressure is ``F / A``; the deflection rate comes from the body
-   equation, ``d' = (-ks d + F - ms a_s) / bs``; the wheel's velocity relative to the road from
-   the wheel equation. Its own memory holds the spool position (the current it applied, through the
-   spool model) and the body's absolute velocity (its one-step prediction, corrected by the
-   measured ``a_s``). It then predicts two sample intervals with the identified equations (RK4 at
-   the plant's step), and takes the current that minimises the predicted skyhook force error
-   ``F - (bs d' - b vs)`` (``b = 2 zeta sqrt(ms ks)``) at three points per interval: one
-   Gauss-Newton step over two current moves, of which the first is applied. With two moves the
-   hold between samples is compensated; one move leaves 12 % at 15 Hz, and a one-interval
-   (deadbeat) horizon saturates.
+   Its state comes from an extended Kalman filter on the identified equations: the filter state
+   is ``[d, vs, tyre, vu, pL, xv, vr]`` (relative positions, the road velocity a Gauss-Markov
+   state with all of its variance per sample), the measurement noise the rig's sensors', and the
+   spool position the law's own exact model of the current it applied. (The alternative,
+   ``estimator="algebraic"``, rebuilds the state from this sample's outputs alone: the load
+   pressure ``F / A``, the deflection rate from the body equation ``d' = (-ks d + F - ms a_s) /
+   bs``, the wheel's velocity relative to the road from the wheel equation.) The law then
+   predicts two sample intervals with the identified equations (RK4 at the plant's step) and takes
+   the current that minimises the predicted skyhook force error ``F - (bs d' - b vs)`` (``b = 2
+   zeta sqrt(ms ks)``) at three points per interval: one Gauss-Newton step over two current moves,
+   of which the first is applied. With two moves the hold between samples is compensated; one
+   move leaves 12 % at 15 Hz, and a one-interval (deadbeat) horizon saturates.
 
-**Measured** (``tests/closedloop/test_skyhook_mpc.py``): with ideal sensors in the loop, the
-emulated damper is within 0.9 % of the ideal to 15 Hz (the 10 % band reaches the road's last line,
-20 Hz). **Its limit is sensor noise.** The law rebuilds ``d'`` from ``a_s`` and ``F`` and passes
-their noise straight to the current. With the rig's sensors in the loop the valve saturates and the
-emulation is far off (errors of several hundred per cent); it needs sensors 30-100 times quieter
-than the rig's. The linear design of :mod:`~sysid.closedloop.skyhook` keeps working with them, to
+**Measured** (``tests/closedloop/test_skyhook_mpc.py``, the acceptance road of 6 periods):
+
+- with ideal sensors in the loop, the emulated damper is within 0.64 % of the ideal to 15 Hz, and
+  the 10 % band reaches the road's last line, 20 Hz (the algebraic state: 0.88 %);
+- with the rig's noisy sensors, it is within 0.3, 2.1 and 0.6 % at 1, 5 and 10 Hz, and the 10 %
+  band reaches 12.5 Hz; the valve never saturates. At 15 Hz the sensors' noise really moves the
+  body, by about 60 % of the ideal damper's road response per period of a +/- 2 cm/s road, and
+  the estimate averages that away only slowly (17 % over 6 periods, 2.7 % over 81). The
+  algebraic state passes the noise straight to the current: the valve saturates in 17.6 % of
+  the samples and the damper is 434 % off.
+
+The linear design of :mod:`~sysid.closedloop.skyhook`, with the same sensors, holds 10-20 % to
 1 Hz.
 """
 
@@ -196,6 +203,23 @@ def fit_car(
 # the predictive law
 # ---------------------------------------------------------------------------------------------
 @njit(cache=True)
+def _rk4_step(x, u, p, hs, k1, k2, k3, k4, xt):  # pragma: no cover - compiled
+    """One classical RK4 step of the car's equations, ``x`` in place (scratch ``k1..k4``, ``xt``)."""
+    _rhs(x, u, p, k1)
+    for q in range(6):
+        xt[q] = x[q] + 0.5 * hs * k1[q]
+    _rhs(xt, u, p, k2)
+    for q in range(6):
+        xt[q] = x[q] + 0.5 * hs * k2[q]
+    _rhs(xt, u, p, k3)
+    for q in range(6):
+        xt[q] = x[q] + hs * k3[q]
+    _rhs(xt, u, p, k4)
+    for q in range(6):
+        x[q] += hs / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+
+
+@njit(cache=True)
 def _predict(x0, ivals, vr, p, h, m, b, e_out, x1_out):  # pragma: no cover - compiled
     """RK4 over ``len(ivals)`` held intervals from ``x0`` (road from height 0 rising at ``vr``, held
     at interval means): the skyhook force error at each of the ``m`` substeps of every interval into
@@ -209,22 +233,70 @@ def _predict(x0, ivals, vr, p, h, m, b, e_out, x1_out):  # pragma: no cover - co
         u[1] = vr * h * (j + 0.5)
         u[2] = vr
         for s in range(m):
-            _rhs(x, u, p, k1)
-            for q in range(6):
-                xt[q] = x[q] + 0.5 * hs * k1[q]
-            _rhs(xt, u, p, k2)
-            for q in range(6):
-                xt[q] = x[q] + 0.5 * hs * k2[q]
-            _rhs(xt, u, p, k3)
-            for q in range(6):
-                xt[q] = x[q] + hs * k3[q]
-            _rhs(xt, u, p, k4)
-            for q in range(6):
-                x[q] += hs / 6.0 * (k1[q] + 2.0 * k2[q] + 2.0 * k3[q] + k4[q])
+            _rk4_step(x, u, p, hs, k1, k2, k3, k4, xt)
             e_out[j * m + s] = p[_IA] * x[4] - p[_IBS] * (x[1] - x[3]) + b * x[1]
         if j == 0:
             for q in range(6):
                 x1_out[q] = x[q]
+
+
+#: typical scales of the filter state [d, vs, tyre, vu, pL, xv, vr] (its Jacobian's difference steps)
+_ZSCALE = np.array([1e-3, 0.01, 1e-3, 0.05, 1e6, 5e-5, 0.02])
+_ZSCALE.setflags(write=False)
+
+
+@njit(cache=True)
+def _filter_step(z, i, p, h, m, rho, out):  # pragma: no cover - compiled
+    """One sample interval of the filter state ``z = [d, vs, tyre, vu, pL, xv, vr]`` under the held
+    current ``i`` (RK4 at ``m`` substeps, the road rising at ``vr`` from height 0, held at its
+    interval mean; the road velocity a Gauss-Markov state with pole ``rho``)."""
+    x = np.empty(6)
+    x[0] = z[0] + z[2]
+    for q in range(1, 6):
+        x[q] = z[q]
+    vr = z[6]
+    u = np.empty(3)
+    u[0] = i
+    u[1] = 0.5 * vr * h
+    u[2] = vr
+    k1, k2, k3, k4, xt = np.empty(6), np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    hs = h / m
+    for _ in range(m):
+        _rk4_step(x, u, p, hs, k1, k2, k3, k4, xt)
+    out[0] = x[0] - x[2]
+    for q in range(1, 6):
+        out[q] = x[q]
+    out[2] = x[2] - vr * h  # the tyre deflection against the road's new height
+    out[6] = rho * vr
+
+
+@njit(cache=True)
+def _filter_jacobian(z, i, p, h, m, rho, scale, F, zn):  # pragma: no cover - compiled
+    """The step into ``zn`` and its Jacobian ``F`` (central differences at 1e-5 of the states' scales)."""
+    _filter_step(z, i, p, h, m, rho, zn)
+    zp, zm, op, om = z.copy(), z.copy(), np.empty(7), np.empty(7)
+    for j in range(7):
+        e = 1e-5 * scale[j]
+        zp[:] = z
+        zm[:] = z
+        zp[j] += e
+        zm[j] -= e
+        _filter_step(zp, i, p, h, m, rho, op)
+        _filter_step(zm, i, p, h, m, rho, om)
+        for q in range(7):
+            F[q, j] = (op[q] - om[q]) / (2.0 * e)
+
+
+def _measurement_matrix(p: QuarterCarParams) -> Array:
+    """The five outputs as linear functions of the filter state (the car's output equations)."""
+    H = np.zeros((5, 7))
+    H[0, 0] = 1.0
+    H[1, [0, 1, 3, 4]] = [-p.ks / p.ms, -p.bs / p.ms, p.bs / p.ms, p.A / p.ms]  # body: a_s
+    H[2, [0, 1, 3, 4, 2, 6]] = [p.ks / p.mu, p.bs / p.mu, -(p.bs + p.bt) / p.mu, -p.A / p.mu, -p.kt / p.mu,
+                                p.bt / p.mu]  # wheel: a_u  # fmt: skip
+    H[3, 2] = 1.0
+    H[4, 4] = p.A
+    return H
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,6 +317,19 @@ class PredictiveSkyhookLaw:
         Current limits [A] (default the valve's +/- 20 mA).
     fit : mapping, optional
         How ``params`` were identified (:meth:`CarFit.summary`), for reports.
+    estimator : {"ekf", "algebraic"}
+        Where the state comes from: an extended Kalman filter on the identified equations (module
+        docstring), or the algebraic rebuild from this sample's outputs alone, which passes the
+        sensors' noise straight to the current.
+    sensors : mapping output name -> plants.rig.Sensor, optional
+        The sensors the filter assumes (``R = diag(sigma^2 + q^2/12)``); default: noise-free,
+        with small floors that keep ``R`` positive definite.
+    road_velocity : float
+        Standard deviation of the road velocity [m/s]: the filter's process noise on it, all of
+        it per sample (the road is unknown beyond what the wheel's sensors say).
+    road_corner : float
+        Corner of the road velocity's Gauss-Markov model [Hz]: it pins the velocity's mean, which
+        no sensor sees.
     """
 
     params: QuarterCarParams
@@ -253,6 +338,10 @@ class PredictiveSkyhookLaw:
     zeta: float = 0.7
     u_limits: Array = field(default_factory=lambda: np.array([[-0.02, 0.02]]))
     fit: Mapping[str, Any] = field(default_factory=dict)
+    estimator: str = "ekf"
+    sensors: Mapping[str, Any] | None = None
+    road_velocity: float = 0.02
+    road_corner: float = 0.05
     inputs: tuple[str, ...] = ("i",)
     measured: tuple[str, ...] = MEASURED
     controlled: tuple[str, ...] = ("d",)
@@ -270,6 +359,14 @@ class PredictiveSkyhookLaw:
         lim.setflags(write=False)
         set_(self, "u_limits", lim)
         set_(self, "fit", MappingProxyType(dict(self.fit)))
+        if self.estimator not in ("ekf", "algebraic"):
+            raise OptionError(f"unknown estimator={self.estimator!r}; use 'ekf' or 'algebraic'")
+        set_(self, "sensors", MappingProxyType(dict(self.sensors or {})))
+        unknown = [n for n in self.sensors if n not in MEASURED]
+        if unknown:
+            raise OptionError(f"sensors for {unknown}: the law measures {', '.join(MEASURED)}")
+        set_(self, "road_velocity", chk.number("road_velocity", self.road_velocity, lo=0.0, lo_open=True))
+        set_(self, "road_corner", chk.number("road_corner", self.road_corner, lo=0.0))
 
     @property
     def u0(self) -> Array:
@@ -292,11 +389,14 @@ class PredictiveSkyhookLaw:
         return self.describe()
 
     def start(self) -> _LawState:
-        return _LawState(self)
+        return _FilteredState(self) if self.estimator == "ekf" else _LawState(self)
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "dt": self.dt, "substeps": self.substeps, "zeta": self.zeta, "horizon": 2,
-                "moves": 2, "params": dataclasses.asdict(self.params), "fit": dict(self.fit)}  # fmt: skip
+                "moves": 2, "estimator": self.estimator, "road_velocity": self.road_velocity,
+                "road_corner": self.road_corner,
+                "sensors": {n: {"noise_std": v.noise_std, "resolution": v.resolution} for n, v in self.sensors.items()},
+                "params": dataclasses.asdict(self.params), "fit": dict(self.fit)}  # fmt: skip
 
 
 class _LawState:
@@ -346,3 +446,55 @@ class _LawState:
         x1 = self.x1
         self.as_pred = (-self.ks * (x1[0] - x1[2]) - self.bs * (x1[1] - x1[3]) + self.A * x1[4]) / self.ms
         self.vs, self.xv, self.i_prev = float(x1[1]), float(x1[5]), i
+
+
+#: floors of the filter's measurement noise std (d [m], a_s, a_u [m/s^2], tyre [m], F [N]) for ideal sensors
+_R_FLOOR = np.array([1e-9, 1e-5, 1e-4, 1e-8, 1e-3])
+
+
+class _FilteredState(_LawState):
+    """The law with its state from an extended Kalman filter (module docstring).
+
+    Filter state ``z = [d, vs, tyre, vu, pL, xv, vr]`` (relative positions: the absolute ones are
+    unobservable); prediction by the identified equations over the held interval with the Jacobian
+    by central differences; the five outputs are linear in ``z``, so the update is the exact linear
+    one (Joseph form). The spool position has no process noise (the law's own exact model of the
+    applied current), the road velocity all its variance per sample.
+    """
+
+    def __init__(self, law: PredictiveSkyhookLaw) -> None:
+        super().__init__(law)
+        self.H = _measurement_matrix(law.params)
+        var = [law.sensors[n].noise_std ** 2 + law.sensors[n].resolution ** 2 / 12.0 if n in law.sensors else 0.0
+               for n in MEASURED]  # fmt: skip
+        self.R = np.diag(np.maximum(var, _R_FLOOR**2))
+        self.rho = math.exp(-2.0 * math.pi * law.road_corner * law.dt)
+        self.Q = np.zeros((7, 7))
+        self.Q[6, 6] = law.road_velocity**2
+        self.z = np.zeros(7)
+        # the car starts at rest at its operating point; the road velocity is unknown
+        self.P = np.diag((1e-3 * _ZSCALE) ** 2)
+        self.P[5, 5] = 0.0
+        self.P[6, 6] = law.road_velocity**2
+        self.F = np.empty((7, 7))
+        self.zn = np.empty(7)
+
+    def _state(self, y: Array) -> None:
+        H, P = self.H, self.P
+        S = H @ P @ H.T + self.R
+        K = np.linalg.solve(S, H @ P).T
+        self.z = self.z + K @ (np.asarray(y, dtype=float) - H @ self.z)
+        IKH = np.eye(7) - K @ H
+        self.P = IKH @ P @ IKH.T + K @ self.R @ K.T
+        z = self.z
+        self.x = np.array([z[0] + z[2], z[1], z[2], z[3], z[4], z[5]])  # zr(t_k) = 0 as the origin
+        self.vr = float(z[6])
+
+    def update(self, t: float, r: Array, y: Array, u_applied: ArrayLike) -> None:
+        i = float(np.asarray(u_applied, dtype=float)[0])
+        law = self.law
+        _filter_jacobian(self.z, i, self.p, law.dt, law.substeps, self.rho, _ZSCALE, self.F, self.zn)
+        self.z = self.zn.copy()
+        P = self.F @ self.P @ self.F.T + self.Q
+        self.P = 0.5 * (P + P.T)
+        self.i_prev = i

@@ -82,13 +82,16 @@ def test_skyhook_mpc(files, tmp_path, capsys):
     code, out = _run(capsys, files["car"], "--plant", "quarter_car", "--controller", "skyhook-mpc", "--input", "i",
                      "--controlled", "d", "--ideal-sensors", "-o", str(tmp_path / "r.json"))  # fmt: skip
     t = out["transmissibility"]
-    # measured: within 10 % of the ideal damper to the road's last line (20 Hz), 0.9 % at most to
-    # 15 Hz; the identified car predicts the plant's deflection (closed-loop fit 99.9 %)
+    # measured: within 10 % of the ideal damper to the road's last line (20 Hz), 0.64 % at most to
+    # 15 Hz; the identified car predicts the plant's deflection (closed-loop fit 99.8 %). With the
+    # rig's sensors (no --ideal-sensors): 10 % to 12.5 Hz, 21 % at most to 15 Hz
     assert code == 0 and out["validated"] and out["stable"]
     assert t["max_error_15Hz"] <= 0.10 and t["band_10pct"] == pytest.approx(20.0)
     assert out["closed_loop_fit"]["d"] >= 90.0
     report = json.loads(open(tmp_path / "r.json").read())
     assert report["controller"]["kind"] == "skyhook-mpc" and set(report["controller"]["fit"]["params"]) >= {"gamma"}
+    assert report["controller"]["estimator"] == "ekf" and set(report["controller"]["sensors"]) == {"d", "a_s", "a_u",
+                                                                                                   "tyre", "F"}
 
 
 def test_pid_de(files, tmp_path, capsys):

@@ -3,9 +3,9 @@ car's physics from the rig's records, and a predictive inner loop on the identif
 
 Measured (``sysid.closedloop.skyhook_mpc``): from the two identification records with the rig's
 sensor noise, started 15 % away from the datasheet values, the fit recovers every parameter the law
-is sensitive to within 0.1 %. The law on that model, run on the nonlinear plant over the
-acceptance test's road, emulates the ideal inertial damper within 0.9 % to 15 Hz. With the rig's
-noisy sensors in the loop it does not work (see the module docstring), and a test pins that limit.
+is sensitive to within 0.1 %. The law on that model, its state from a Kalman filter on it, run on
+the nonlinear plant over the acceptance test's road, emulates the ideal inertial damper within
+0.64 % to 15 Hz with ideal sensors, and within 10 % to 12.5 Hz with the rig's noisy ones.
 """
 
 from __future__ import annotations
@@ -40,8 +40,10 @@ def road():
     return sk.road_multisine(periods=6, seed=0)  # the acceptance test's road: 0.25-20 Hz, 1 ms
 
 
-def _law(car, params, road):
-    return PredictiveSkyhookLaw(params, road.dt, substeps=max(1, math.ceil(road.dt / car.integrator.max_step - 1e-9)))
+def _law(car, params, road, estimator="ekf"):
+    """The law as a user builds it: the identified car, the plant's step, a filter told the rig's sensors."""
+    return PredictiveSkyhookLaw(params, road.dt, substeps=max(1, math.ceil(road.dt / car.integrator.max_step - 1e-9)),
+                                estimator=estimator, sensors=dict(car.rig_defaults.sensors))  # fmt: skip
 
 
 def test_the_grey_box_fit_recovers_the_cars_physics(car, fitted):
@@ -59,21 +61,32 @@ def test_acceptance_emulation_within_10_percent_to_15_hz(car, fitted, road):
     run = sk.emulation_run(car, _law(car, fitted.params, road), road)
     assert run.completed, run.failure
     tr = sk.transmissibility(run, road, car)
-    # measured: 0.91 % at most to 15 Hz, 0.89 % at 15 Hz, the 10 % band to the road's last line
-    # (20 Hz); peak current 7.3 mA of the valve's 20, never saturated
+    # measured: 0.64 % at most to 15 Hz, 0.25 % to 10 Hz, the 10 % band to the road's last line
+    # (20 Hz); peak current 7.3 mA of the valve's 20, never saturated (the algebraic state: 0.88 %)
     assert tr.max_error(15.0) <= 0.10
     assert tr.max_error(15.0) < 0.03 and tr.band(0.1) == pytest.approx(20.0)
     assert np.max(np.abs(run.u_applied[:, 0])) < 0.015 and not np.any(run.saturated)
+    alg = sk.transmissibility(sk.emulation_run(car, _law(car, fitted.params, road, "algebraic"), road), road, car)
+    assert alg.max_error(15.0) < 0.03
 
 
-def test_with_the_rigs_noisy_sensors_the_law_does_not_work(car, fitted):
-    """The limit: the law rebuilds d' from a_s and F, and passes their noise to the valve current."""
-    road = sk.road_multisine(periods=3, seed=1)
-    run = sk.emulation_run(car, _law(car, fitted.params, road), road, sensors=dict(car.rig_defaults.sensors))
-    tr = sk.transmissibility(run, road, car) if run.completed else None
-    # measured (6 periods): errors of 330-430 % and the valve saturated in a sixth of the samples
-    assert tr is None or tr.max_error(15.0) > 1.0
-    assert np.mean(run.saturated) > 0.05
+def test_with_the_rigs_noisy_sensors(car, fitted, road):
+    """With the rig's sensors in the loop the filter holds the emulation to 12.5 Hz; the algebraic state does not.
+
+    Measured (6 periods): 0.3, 2.1, 0.6 % at 1, 5, 10 Hz and the 10 % band to 12.5 Hz, never
+    saturated. The 15 Hz line reads 17 % (26 % over 11 periods): the sensors' noise really shakes
+    the body there, by about 60 % of the ideal damper's road response per period of this +/- 2 cm/s
+    road, and the estimate averages it away only slowly (9 % over 41 periods, 2.7 % over 81; a
+    helper study). The algebraic rebuild passes the noise to the current: the valve saturates in
+    17.6 % of the samples and the damper is 434 % off.
+    """
+    sens = dict(car.rig_defaults.sensors)
+    run = sk.emulation_run(car, _law(car, fitted.params, road), road, sensors=sens)
+    tr = sk.transmissibility(run, road, car)
+    assert not np.any(run.saturated) and tr.band(0.1) >= 12.0 and tr.max_error(10.0) < 0.1
+    alg = sk.emulation_run(car, _law(car, fitted.params, road, "algebraic"), road, sensors=sens)
+    assert np.mean(alg.saturated) > 0.05
+    assert not alg.completed or sk.transmissibility(alg, road, car).max_error(15.0) > 1.0
 
 
 def test_bad_input(car, fitted):
@@ -88,6 +101,10 @@ def test_bad_input(car, fitted):
         PredictiveSkyhookLaw({"ms": 290.0}, 1e-3)  # type: ignore[arg-type]
     with pytest.raises(OptionError, match="substeps"):
         PredictiveSkyhookLaw(fitted.params, 1e-3, substeps=0)
+    with pytest.raises(OptionError, match="unknown estimator"):
+        PredictiveSkyhookLaw(fitted.params, 1e-3, estimator="ukf")
+    with pytest.raises(OptionError, match="the law measures"):
+        PredictiveSkyhookLaw(fitted.params, 1e-3, sensors={"v": car.rig_defaults.sensors["d"]})
 
 
 def test_the_law_needs_the_flow_gain_to_a_few_tenths_of_a_per_cent(car, road):
@@ -97,8 +114,9 @@ def test_the_law_needs_the_flow_gain_to_a_few_tenths_of_a_per_cent(car, road):
     ``delta``, against a tolerance of ``0.1 ks`` per unit wheel motion: 28 % per 1 % of flow gain
     at 15 Hz. The identified linear model's velocity source is 2.8 % off.
     """
-    exact = _law(car, car.params, road)
-    off = _law(car, dataclasses.replace(car.params, gamma=1.01 * car.params.gamma), road)
+    # the algebraic state, as the oracle study measured it (the filter adds its own 0.8 % at 15 Hz)
+    exact = _law(car, car.params, road, "algebraic")
+    off = _law(car, dataclasses.replace(car.params, gamma=1.01 * car.params.gamma), road, "algebraic")
     tr0, tr1 = (sk.transmissibility(sk.emulation_run(car, law, road), road, car) for law in (exact, off))
     # measured: exact 0.23 % at most (the transmissibility estimate's own floor: an ideal skyhook
     # car scores the same), 0.036 % at 15 Hz; 1 % off: 29.6 % at 15 Hz, the 10 % band 4.75 Hz
