@@ -143,16 +143,20 @@ def group_value(group: PiGroup, values: Mapping[str, float]) -> float:
     return out
 
 
-def _scales(name: str, given: ArrayLike | None, n: int) -> NDArray[np.float64]:
+def channel_scales(name: str, given: ArrayLike | None, n: int, *, broadcast: bool = False) -> NDArray[np.float64]:
+    """Positive, finite scales of ``n`` channels (default ones); ``broadcast``: one value for all."""
     if given is None:
         return np.ones(n)
-    s = np.asarray(given, dtype=float).ravel()
-    if s.size == 1 and n != 1:
+    try:
+        s = np.asarray(given, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be {n} positive numbers, got {given!r}") from None
+    if broadcast and s.size == 1 and n != 1:
         s = np.full(n, float(s[0]))
     if s.shape != (n,):
-        raise DimensionError(f"{name} has {s.size} entries but the model has {n}")
+        raise DimensionError(f"{name} has {s.size} entries but the model has {n} channels")
     if not np.all(np.isfinite(s) & (s > 0)):
-        raise OptionError(f"{name} must be finite and positive")
+        raise OptionError(f"{name} must be positive and finite, got {s.tolist()}")
     return s
 
 
@@ -188,8 +192,8 @@ def nondimensionalize(
         raise OptionError(f"time_scale={time_scale!r} must be a positive time in seconds")
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     nu, ny = B.shape[1] if B.size else D.shape[1], D.shape[0]
-    us = _scales("input_scales", input_scales, nu)
-    ys = _scales("output_scales", output_scales, ny)
+    us = channel_scales("input_scales", input_scales, nu, broadcast=True)
+    ys = channel_scales("output_scales", output_scales, ny, broadcast=True)
     dt = sys.dt
     discrete = dt not in (0, None) and dt is not True
     if dt is True:

@@ -11,8 +11,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import control
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
+from plants.pi_groups import nondimensionalize
 from sysid._frozen import frozen_statespace, lock_fields, readonly
 from sysid.errors import DataError, DimensionError, OptionError
 from sysid.models import statespace
@@ -139,29 +140,12 @@ def rebuild(
     )
 
 
-def channel_scales(name: str, v: ArrayLike | None, n: int) -> Array:
-    """Positive, finite channel scales of length ``n`` (default ones)."""
-    if v is None:
-        return np.ones(n)
-    try:
-        a = np.asarray(v, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise OptionError(f"{name} must be {n} positive numbers, got {v!r}") from None
-    if a.size != n:
-        raise DimensionError(f"{name} has {a.size} entries but the model has {n} channels")
-    if not np.all(np.isfinite(a) & (a > 0)):
-        raise OptionError(f"{name} must be positive and finite, got {a.tolist()}")
-    return a
-
-
-def weighted(sys: control.StateSpace, us: Array, ys: Array, *, suffix: str = "scaled") -> control.StateSpace:
-    """``diag(1/ys) G diag(us)``: the model per typical variation of each channel (same states, dt, names).
-
-    ``weighted(sys, 1/us, 1/ys)`` undoes it.
-    """
-    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
-    return rebuild(sys, A, B * us[None, :], C / ys[:, None], D * us[None, :] / ys[:, None],
-                   tuple(sys.state_labels), suffix=suffix)  # fmt: skip
+def weighted(sys: control.StateSpace, us: Array, ys: Array) -> control.StateSpace:
+    """``diag(1/ys) G diag(us)``, the model per typical variation of each channel, with its own
+    names, states and ``dt`` (:func:`plants.pi_groups.nondimensionalize` at time scale 1);
+    ``weighted(sys, 1/us, 1/ys)`` undoes it."""
+    return nondimensionalize(sys, 1.0, input_scales=us, output_scales=ys, input_names=sys.input_labels,
+                             output_names=sys.output_labels)  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -57,10 +57,10 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from plants.pi_groups import channel_scales
 from reduction._common import (
     STABILITY_TOL,
     Reduction,
-    channel_scales,
     check_statespace,
     is_discrete,
     readonly,

@@ -41,8 +41,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from plants.pi_groups import channel_scales
 from reduction._common import (
-    channel_scales,
     check_statespace,
     is_discrete,
     mode_rates,
