@@ -31,11 +31,13 @@ from collections.abc import Mapping
 from typing import Any
 
 from plants.base import Plant
-from sysid.closedloop.controllers import Model
+from sysid.closedloop import _checks as chk
+from sysid.closedloop import skyhook_mpc as mpc
+from sysid.closedloop.controllers import Model, _sys_of
 from sysid.closedloop.de_tuning import pressure_levels, tune_pid_de
 from sysid.closedloop.designs import DESIGNS, Design, DesignRequest, register_design
 from sysid.closedloop.flatness import CROSSOVER, W_EPS, Trajectory, fitted_curves, flatness_control
-from sysid.closedloop.skyhook import MEASURED, design_skyhook
+from sysid.closedloop.skyhook import MEASURED, design_skyhook, skyhook_records
 from sysid.errors import OptionError
 
 __all__ = ["PUMP_STEP", "PUMP_PRESSURES"]
@@ -111,11 +113,6 @@ def _skyhook(model: Model, plant: Plant, q: DesignRequest) -> Any:
 
 
 def _skyhook_mpc(model: Model, plant: Plant, q: DesignRequest) -> Any:
-    from sysid._lti import check_int
-    from sysid.closedloop import skyhook_mpc as mpc
-    from sysid.closedloop.controllers import _sys_of
-    from sysid.closedloop.skyhook import skyhook_records
-
     if tuple(q.inputs) != ("i",) or tuple(q.controlled) != ("d",) or set(q.measured) not in ({"d"}, set(mpc.MEASURED)):
         raise OptionError(
             f"the predictive skyhook drives i, controls d and measures {', '.join(mpc.MEASURED)}; got inputs "
@@ -123,11 +120,8 @@ def _skyhook_mpc(model: Model, plant: Plant, q: DesignRequest) -> Any:
         )
     p = dict(q.params)
     zeta = _number(p, "zeta", 0.7)
-    try:
-        seed = check_int("--set seed", int(p.get("seed", "0")), 0)
-    except ValueError:
-        raise OptionError(f"--set seed={p['seed']!r} must be a non-negative integer") from None
-    dt = float(_sys_of(model)[0].dt)
+    seed = _integer(p, "seed", 0, 0)
+    dt = chk.sample_time(_sys_of(model)[0])
     # the car's physics, identified from the rig's records, starting from the plant's datasheet
     fit = mpc.fit_car(plant, skyhook_records(plant, seed=seed), plant.params)  # type: ignore[arg-type]
     sub = max(1, math.ceil(dt / plant.integrator.max_step - 1e-9))

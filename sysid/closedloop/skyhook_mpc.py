@@ -429,10 +429,8 @@ class _LawState:
         _predict(self.x, z, self.vr, self.p, self.law.dt, self.law.substeps, self.b, self.e, self.x1)
         return self.e.copy()
 
-    def command(self, t: float, r: Array, y: Array | None) -> Array:
-        if y is None:  # pragma: no cover - the law is not strictly proper: the runner always measures
-            raise OptionError("the predictive skyhook law needs this sample's measurement")
-        self._state(y)
+    def command(self, t: float, r: Array, y: Array) -> Array:
+        self._state(y)  # the law is not strictly proper, so the runner always passes this sample's y
         z0 = np.full(2, self.i_prev)
         e0 = self._errors(z0)
         G = np.column_stack([(self._errors(z0 + 1e-4 * np.eye(2)[j]) - e0) / 1e-4 for j in range(2)])
