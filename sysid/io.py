@@ -580,10 +580,7 @@ def read_csv(
         # a sample-time column (a benchmark's Ts, often only on its first row), as a .mat's Ts scalar
         vals = cols[tsname][np.isfinite(cols[tsname])]
         if vals.size and vals[0] > 0:
-            if dt is not None and abs(vals[0] - dt) > TIME_UNIFORMITY_RTOL * dt:
-                raise DataError(f"{p}: its {tsname} column gives a sample time of {vals[0]:.6g} s, not dt={dt:g} s; "
-                                "leave --dt out")  # fmt: skip
-            dt = float(vals[0]) if dt is None else dt
+            dt = _stated_dt(float(vals[0]), dt, p, f"{tsname} column")
     if dt is None:
         raise OptionError(f"{p} has no 't' or 'time' column; give the sample time with --dt")
     src = dict(zip(ins + outs, in_src + out_src, strict=True))
@@ -625,6 +622,13 @@ def _mat_vector(d: Mapping[str, Any], spec: str, path: Path) -> NDArray[np.float
     )
 
 
+def _stated_dt(step: float, dt: float | None, path: Path, what: str) -> float:
+    """The sample time a file states (a ``Ts`` column or variable): used, or checked against a given ``dt``."""
+    if dt is not None and abs(step - dt) > TIME_UNIFORMITY_RTOL * dt:
+        raise DataError(f"{path}: its {what} gives a sample time of {step:.6g} s, not dt={dt:g} s; leave --dt out")
+    return step if dt is None else float(dt)
+
+
 def _dt_from_vars(d: Mapping[str, Any], path: Path, dt: float | None = None) -> tuple[float, float]:
     """Sample time from a ``t``/``time`` vector, or a ``Ts``/``dt`` or ``fs`` scalar in the file.
 
@@ -639,11 +643,7 @@ def _dt_from_vars(d: Mapping[str, Any], path: Path, dt: float | None = None) -> 
         if name in d and np.asarray(d[name]).size == 1:
             v = float(np.asarray(d[name]).ravel()[0])
             if v > 0:
-                step = 1.0 / v if inv else v
-                if dt is not None and abs(step - dt) > TIME_UNIFORMITY_RTOL * dt:
-                    raise DataError(f"{path}: its {name} gives a sample time of {step:.6g} s, not dt={dt:g} s; "
-                                    "leave --dt out")  # fmt: skip
-                return (step if dt is None else float(dt)), 0.0
+                return _stated_dt(1.0 / v if inv else v, dt, path, name), 0.0
     if dt is not None:
         return float(dt), 0.0
     raise OptionError(f"{path} holds no time vector or Ts/fs variable; give the sample time with --dt")
