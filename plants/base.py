@@ -497,6 +497,13 @@ class Plant(ABC):
         """Analytic ``(A, B, C, D) = (df/dx, df/du, dh/dx, dh/du)`` at ``(x, u)``, or None (numerical)."""
         return None
 
+    def compiled_model(self) -> tuple[Any, Any, Array] | None:
+        """``(f, h, p)``: the model as numba functions ``f(x, u, p, dxdt)`` and ``h(x, u, p, y)`` of
+        :data:`plants._integrate.RHS_SIG` with their parameter vector ``p``, for compiled drivers
+        (the quasi-steady-state solver of :mod:`reduction.qss`); None when the plant has none. A
+        state the model refuses gives NaN rates (:meth:`rhs` raises the plant's error there)."""
+        return None
+
     def outputs_of(self, X: Array, U: Array) -> Array:
         """Outputs along a trajectory: ``Y[k] = h(X[k], U[k])``, shape (N, ny)."""
         return np.array([self.output(x, u) for x, u in zip(X, U, strict=True)]).reshape(len(X), self.ny)
@@ -925,6 +932,11 @@ class CompiledPlant(Plant):
 
     def _kernels(self) -> tuple[Any, Any]:
         return self.kernels
+
+    def compiled_model(self) -> tuple[Any, Any, Array]:
+        """``(f, h, p)``: the plant's kernels and parameter vector (see :meth:`Plant.compiled_model`)."""
+        f, h = self._kernels()
+        return f, h, self._p
 
     def rhs(self, t: float, x: Array, u: Array) -> Array:
         f, _ = self._kernels()

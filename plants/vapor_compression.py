@@ -62,6 +62,7 @@ fourth digit (tested).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -75,6 +76,7 @@ from numba import njit
 from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 
+from plants._integrate import RHS_SIG
 from plants.base import Channel, Integrator, OperatingPoint, Parameters, Plant, Split, param
 from plants.r134a import load_fits, log_pressure, poly, poly2
 from plants.rig import RigDefaults, Sensor
@@ -520,6 +522,63 @@ def _jac_kernel(x, u, c, S, FV, FL, FS, h, dx, J, L):  # pragma: no cover - comp
     return -1
 
 
+#: the packed parameter vector of the RHS_SIG kernels: a header of array sizes, then the arrays
+_PACK_HEADER = 12
+
+
+def _pack(c: Array, fits: tuple[Array, Array, Array, Array], h: Array) -> Array:
+    """``[len c, sat rows, sat cols, vap dims (3), liq dims (3), len scal, len h, 0, c, sat, vap, liq, scal,
+    h]``: the constants, property fits and inner steps in one vector (:func:`_unpack`)."""
+    sat, vap, liq, scal = fits
+    head = [c.size, *sat.shape, *vap.shape, *liq.shape, scal.size, h.size, 0]
+    return np.concatenate([np.asarray(head, dtype=float), c, sat.ravel(), vap.ravel(), liq.ravel(), scal, h])
+
+
+@njit(cache=True)
+def _unpack(p):  # pragma: no cover - compiled
+    """The views ``(c, S, FV, FL, FS, h)`` of a vector made by :func:`_pack`."""
+    n = [int(p[i]) for i in range(_PACK_HEADER)]
+    a = _PACK_HEADER
+    c = p[a : a + n[0]]
+    a += n[0]
+    S = p[a : a + n[1] * n[2]].reshape((n[1], n[2]))
+    a += n[1] * n[2]
+    FV = p[a : a + n[3] * n[4] * n[5]].reshape((n[3], n[4], n[5]))
+    a += n[3] * n[4] * n[5]
+    FL = p[a : a + n[6] * n[7] * n[8]].reshape((n[6], n[7], n[8]))
+    a += n[6] * n[7] * n[8]
+    FS = p[a : a + n[9]]
+    a += n[9]
+    return c, S, FV, FL, FS, p[a : a + n[10]]
+
+
+def _packed_rhs(x, u, p, out):  # pragma: no cover - compiled by _packed_kernels
+    """``f(x, u)`` in the :data:`plants._integrate.RHS_SIG` form on the packed vector: NaN where the
+    kernel refuses the state (a collapsed zone, a pressure outside the fits; :meth:`VaporCompression.rhs`
+    names it)."""
+    c, S, FV, FL, FS, h = _unpack(p)
+    if _rhs_kernel(x, u, c, S, FV, FL, FS, h, out, np.empty(5)) >= 0:
+        out[:] = np.nan
+
+
+def _packed_output(x, u, p, y):  # pragma: no cover - compiled by _packed_kernels
+    """The outputs ``h(x, u)`` in the :data:`plants._integrate.RHS_SIG` form on the packed vector."""
+    c, S, FV, FL, FS, _ = _unpack(p)
+    z = _zones(x[0], x[1], x[2], x[5], x[6], x[7], c, S, FV, FL, FS)
+    V = np.empty(NZ)
+    for i in range(NZ):
+        V[i] = z[i]
+    _outputs(x, u, V, c, y)
+
+
+@functools.cache
+def _packed_kernels() -> tuple[Any, Any]:
+    """``(f, h)``: :func:`_packed_rhs` and :func:`_packed_output` compiled for
+    :data:`plants._integrate.RHS_SIG` on first use (not at import: the kernel takes seconds to compile
+    on a cold numba cache, and only the compiled quasi-steady-state solver needs this form)."""
+    return njit(RHS_SIG, cache=True)(_packed_rhs), njit(RHS_SIG, cache=True)(_packed_output)
+
+
 def _kernel_arg(a: ArrayLike) -> Array:
     """A C-contiguous, writable float64 array: the one array type the kernels are compiled (and cached) for."""
     a = np.asarray(a, dtype=np.float64)
@@ -773,6 +832,7 @@ class VaporCompression(Plant):
         self._us = self.input_scale
         self._h = H_INNER * self._xs[XR]  # inner complex steps
         self._L = np.empty(5)
+        self._packed = _pack(self._c, self._fits, self._h)
 
     # -- the compiled driver --------------------------------------------------------------------
     def _collapse(self, k: int, L: Array, x: Array) -> PlantError:
@@ -808,6 +868,12 @@ class VaporCompression(Plant):
         if s >= 0:
             raise self._collapse(s, self._L, x)
         return out
+
+    def compiled_model(self) -> tuple[Any, Any, Array]:
+        """``(f, h, p)``: the model in the :data:`plants._integrate.RHS_SIG` form on a packed parameter
+        vector (see :meth:`plants.base.Plant.compiled_model`); a refused state gives NaN rates."""
+        f, h = _packed_kernels()
+        return f, h, self._packed
 
     def _jac_fun(self) -> Any:
         """State Jacobian for the stiff solver: compiled forward differences (steps ``1e-7 * scale``).

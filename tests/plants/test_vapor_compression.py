@@ -248,6 +248,31 @@ def test_compiled_and_numpy_drivers_agree(plant, op):
         np.testing.assert_allclose(f, F[:, k], rtol=1e-9, atol=1e-9 * np.abs(F[:, k]).max())
 
 
+def test_compiled_model_is_the_kernel_on_a_packed_vector(plant, op):
+    """``compiled_model()``: the same kernel in the RHS_SIG form (what the compiled quasi-steady-state
+    solver calls), so bit for bit the plant's rhs and output; NaN rates where rhs raises."""
+    f, h, p = plant.compiled_model()
+    rng = np.random.default_rng(12)
+    for _ in range(6):
+        x = op.x + plant.state_scale * rng.uniform(-1, 1, plant.nx)
+        u = op.u + plant.input_scale * rng.uniform(-1, 1, plant.nu)
+        dx, y = np.empty(plant.nx), np.empty(plant.ny)
+        f(x, u, p, dx)
+        h(x, u, p, y)
+        np.testing.assert_array_equal(dx, plant.rhs(0.0, x, u))
+        np.testing.assert_allclose(y, plant.output(x, u), rtol=1e-13)  # compiled vs numpy outputs
+    x = op.x.copy()
+    x[0] = 7.995  # the superheated zone 5 mm long, below L_min
+    with pytest.raises(ZoneCollapse, match="zone e2"):
+        plant.rhs(0.0, x, op.u)
+    dx = np.zeros(plant.nx)
+    f(x, op.u, p, dx)
+    assert np.all(np.isnan(dx))
+    # a plant with other parameters packs its own constants: one entry differs
+    other = VaporCompression(VaporCompressionParams(cw_e=1800.0)).compiled_model()[2]
+    assert other.shape == p.shape and set(other[other != p]) == {1800.0}
+
+
 # ---------------------------------------------------------------------------------------------
 # simulation
 # ---------------------------------------------------------------------------------------------
