@@ -65,11 +65,15 @@ asymptotically stable for the reduction to hold (Tikhonov's theorem, [2]_ thm. 1
 hydraulic mode unstable and the fold of ``M_F`` makes the root non-unique), when ``G_z`` is
 singular, or when the iteration does not converge.
 
-Simulation. A reduced plant of a :class:`~plants.base.CompiledPlant` is integrated by compiled
-RK4 (:func:`_qss_run`: the Newton solve inside each stage, the parent's numba kernel called as a
-first-class function), with a step scaled from the parent's by the ratio of the two models'
-fastest rates at the operating point (the step that keeps ``|lambda h|`` where the parent had
-it). Any other plant is integrated with its own scipy integrator on :meth:`QSSPlant.rhs`.
+Simulation. A parent that gives its model as numba functions (:meth:`plants.base.Plant.compiled_model`:
+every :class:`~plants.base.CompiledPlant`, and the VCC) is solved by the compiled solver
+(:func:`_qss_run`: the Newton solve written out once, the parent's kernels called as first-class
+functions). A parent integrated by compiled RK4 gives a reduced plant integrated the same way,
+with a step scaled from the parent's by the ratio of the two models' fastest rates at the
+operating point (the step that keeps ``|lambda h|`` where the parent had it). A parent integrated
+by a scipy solver (the VCC's LSODA) keeps it, and the solver calls the compiled right-hand side
+once per evaluation, its Newton memory kept between calls. A parent without numba functions runs
+the same algorithm in Python (:class:`_PySolver`) under its own integrator.
 
 References
 ----------
@@ -93,7 +97,7 @@ from typing import Any, Literal
 
 import control
 import numpy as np
-from numba import float64, int64, njit, void
+from numba import float64, int64, njit, typed, types, void
 from numpy.typing import ArrayLike, NDArray
 
 from plants._integrate import FUNC_TYPE
@@ -210,24 +214,43 @@ def _workspace(nx, ns, nf, nu):  # pragma: no cover - compiled
     )
 
 
+def _state_size(ns: int, nf: int, nu: int) -> int:
+    """Length of the flat Newton state of :func:`_newton_views`."""
+    return 2 * (nf + ns + nu) + nf * (nf + 2 * ns + nu) + 5
+
+
+def _newton_buffer(ns: int, nf: int, nu: int) -> Array:
+    """A fresh Newton state (flat, for :func:`_newton_views`): nothing evaluated yet."""
+    buf = np.zeros(_state_size(ns, nf, nu))
+    a = nf + ns + nu + nf * (nf + 2 * ns + nu)  # where the counters start
+    buf[a : a + 5] = (1.0, 0.0, 0.0, -1.0, 0.0)
+    return buf
+
+
 @njit(cache=True)
-def _newton_state(ns, nf, nu):  # pragma: no cover - compiled
-    """The solver's memory: predictor anchor (z, x_s, u), G_z^-1, K, K_u, df_s/dz, [eta_old, Jacobian
-    evaluations, residual evaluations, -1 if the boundary layer was attracting where the Jacobian was
-    last evaluated, else +1], and
-    the point (z, x_s, u) where the Jacobian was last evaluated."""
+def _newton_views(buf, ns, nf, nu):  # pragma: no cover - compiled
+    """The solver's memory, as views of the flat ``buf`` (so that it persists between calls): predictor
+    anchor (z, x_s, u), G_z^-1, K, K_u, df_s/dz, [eta_old, Jacobian evaluations, residual evaluations,
+    -1 if the boundary layer was attracting where the Jacobian was last evaluated else +1, 1 once the
+    predictor is anchored], and the point (z, x_s, u) where the Jacobian was last evaluated."""
+    sizes = (nf, ns, nu, nf * nf, nf * ns, nf * nu, ns * nf, 5, nf, ns, nu)
+    v = []
+    a = 0
+    for n in sizes:
+        v.append(buf[a : a + n])
+        a += n
     return (
-        np.zeros(nf),
-        np.zeros(ns),
-        np.zeros(nu),
-        np.zeros((nf, nf)),
-        np.zeros((nf, ns)),
-        np.zeros((nf, nu)),
-        np.zeros((ns, nf)),
-        np.array([1.0, 0.0, 0.0, -1.0]),
-        np.zeros(nf),
-        np.zeros(ns),
-        np.zeros(nu),
+        v[0],
+        v[1],
+        v[2],
+        v[3].reshape((nf, nf)),
+        v[4].reshape((nf, ns)),
+        v[5].reshape((nf, nu)),
+        v[6].reshape((ns, nf)),
+        v[7],
+        v[8],
+        v[9],
+        v[10],
     )
 
 
@@ -487,9 +510,12 @@ def _fallback(f, S, Z, Cf, rk, rg, xscale, uscale, xs, zp, u, p, st, ws, tol, ma
 
 
 _SPEC_SIG = (int64[::1], int64[::1], float64[:, ::1], int64[::1], float64[::1], float64[::1], float64[::1])
+#: the parent's kernels ``[f, h]`` reach the compiled solver in a typed list: numba unboxes a
+#: first-class function argument in about 30 us, a typed list in under 1 us (measured), and a scipy
+#: integrator calls the solver once per right-hand side
+KERNELS_TYPE = types.ListType(FUNC_TYPE)
 _ENTRY_SIG = void(
-    FUNC_TYPE,
-    FUNC_TYPE,
+    KERNELS_TYPE,
     float64[:, ::1],
     float64[:, ::1],
     float64[::1],
@@ -503,20 +529,26 @@ _ENTRY_SIG = void(
     float64[:, ::1],
     float64[:, ::1],
     int64[::1],
+    float64[::1],
 )
 
 
 def _qss_run(
-    f, hout, Xin, U, p, z0, S, Z, Cf, rk, rg, xscale, uscale, tol, max_iter, mode, dt, nsub, Xs, Y, info
+    kernels, Xin, U, p, z0, S, Z, Cf, rk, rg, xscale, uscale, tol, max_iter, mode, dt, nsub, Xs, Y, info, buf
 ):  # pragma: no cover - compiled by _compiled_run
-    """The compiled reduced plant: integrate it (``mode = 0``) or walk a trajectory (``mode = 1``).
+    """The compiled reduced plant: integrate it (``mode = 0``), walk a trajectory (``mode = 1``) or
+    evaluate its right-hand side (``mode = 2``), on the parent's ``kernels = [f, h]``.
 
     ``mode = 0``: classical RK4 (Hairer, Norsett & Wanner, *Solving ODE I*, Table 1.2, as in
     :mod:`plants._integrate`) of (2) from ``Xin[0]`` under the zero-order-hold input ``U`` (N,
     nu), ``nsub`` steps per interval ``dt``; ``Xs`` (N + 1, ns) gets the slow states at the
     sample times. ``mode = 1``: along ``Xin`` (N, ns), ``Xs`` (N, nx) gets the full states on the
-    manifold and ``Y`` (N, ny) the outputs ``hout``. ``z0`` starts the first solve. ``info`` =
-    [status, sample index reached, Jacobian evaluations, residual evaluations].
+    manifold and ``Y`` (N, ny) the outputs ``hout``. ``mode = 2``: one evaluation of (2) at
+    ``Xin[0]``, ``U[0]`` (a scipy integrator's right-hand side): ``Xs[0]`` (nx) gets the full state on
+    the manifold, ``Y[0]`` (ns) the slow rates. ``buf`` is the solver's memory
+    (:func:`_newton_buffer`), kept between calls; when it is fresh, the predictor is anchored at
+    ``z0`` with a new Jacobian. ``info`` = [status, sample index reached, Jacobian evaluations,
+    residual evaluations] (the evaluations counted since ``buf`` was fresh).
 
     Every solve of (1) is the chord Newton of the module docstring: from the tangent predictor
     ``z = z_ref + K (x_s - x_s,ref) + K_u (u - u_ref)``, stopped when ``eta_k |dz_k| <= tol``
@@ -525,10 +557,12 @@ def _qss_run(
     written out once, here, rather than called: numba charges about 50 ns each time the
     first-class kernel ``f`` is passed down a call, as much as the kernel itself.
     """
+    f = kernels[0]
+    hout = kernels[1]
     N = U.shape[0]
     ns, nf, nu, nx = S.size, Z.size, U.shape[1], Cf.shape[1]
     ws = _workspace(nx, ns, nf, nu)
-    st = _newton_state(ns, nf, nu)
+    st = _newton_views(buf, ns, nf, nu)
     zr, xsr, ur, Ginv, K, Ku, Asz, mem = st[0], st[1], st[2], st[3], st[4], st[5], st[6], st[7]
     zJ, xJ, uJ = st[8], st[9], st[10]
     x, fx, fp, fm, xp, G, d, z, zp = ws[0], ws[1], ws[2], ws[3], ws[4], ws[5], ws[6], ws[7], ws[12]
@@ -545,7 +579,10 @@ def _qss_run(
     for i in range(nf):
         if rk[i] >= 0:
             rate = True
-    status = _start(f, S, Z, Cf, rk, rg, xscale, uscale, xs, z0, U[0], p, st, ws)
+    status = _OK
+    if mem[4] == 0.0:
+        status = _start(f, S, Z, Cf, rk, rg, xscale, uscale, xs, z0, U[0], p, st, ws)
+        mem[4] = 1.0
     k = 0
     sub = 0
     stage = 0
@@ -554,7 +591,7 @@ def _qss_run(
     while status == _OK and k < N:
         # -- the point to solve at
         u = U[k]
-        if mode == 1:
+        if mode >= 1:
             for a in range(ns):
                 xt[a] = Xin[k, a]
         elif stage > 0:
@@ -700,6 +737,12 @@ def _qss_run(
             for j in range(y.size):
                 Y[k, j] = y[j]
             k += 1
+        elif mode == 2:
+            for j in range(nx):
+                Xs[0, j] = x[j]
+            for a in range(ns):
+                Y[0, a] = dxs[a]
+            k += 1
         else:
             for a in range(ns):
                 kst[stage, a] = dxs[a]
@@ -720,6 +763,27 @@ def _qss_run(
     info[3] = int(mem[2])
 
 
+def _kernel_pair(f, h):  # pragma: no cover - compiled by _kernel_list
+    out = typed.List.empty_list(FUNC_TYPE)
+    out.append(f)
+    out.append(h)
+    return out
+
+
+@functools.cache
+def _kernel_list(f: Any, h: Any) -> Any:
+    """``[f, h]`` as the typed list of :data:`KERNELS_TYPE`, made once per pair of kernels by the
+    compiled (and disk-cached) :func:`_kernel_pair`: the typed list's methods for this item type,
+    compiled when called from Python, would cost 1.3 s in every process."""
+    return _pair_builder()(f, h)
+
+
+@functools.cache
+def _pair_builder() -> Any:
+    """:func:`_kernel_pair` compiled on first use (as :func:`_compiled_run`)."""
+    return njit(KERNELS_TYPE(FUNC_TYPE, FUNC_TYPE), cache=True)(_kernel_pair)
+
+
 @functools.cache
 def _compiled_run() -> Any:
     """:func:`_qss_run` compiled for :data:`_ENTRY_SIG` on first use, not at import.
@@ -737,7 +801,7 @@ def _compiled_run() -> Any:
 class _PySolver:
     """The chord Newton of the module docstring on ``plant.rhs``, with a warm-start memory.
 
-    Same residual and stopping rule as the compiled :func:`_solve`; the Newton Jacobian comes
+    Same residual and stopping rule as the compiled :func:`_qss_run`; the Newton Jacobian comes
     from ``plant.jacobians`` when the plant defines it (with the rate rows' curvature term by a
     difference of Jacobian rows along ``f``), from forward differences otherwise. The memory
     only changes which iterate is accepted, within ``tol``; :meth:`QSSPlant.simulate` resets it
@@ -874,7 +938,7 @@ class _PySolver:
         return float(np.max(np.abs(d) / self.spec.xscale[self.spec.Z]))
 
     def solve(self, xs: Array, u: Array, *, polish: bool = False) -> tuple[Array, Array]:
-        """``(x, dx_s/dt)`` on the manifold at ``(x_s, u)`` (the steps of the compiled :func:`_solve`).
+        """``(x, dx_s/dt)`` on the manifold at ``(x_s, u)`` (the steps of the compiled :func:`_qss_run`).
 
         ``polish=True``: then full Newton until the update stops shrinking, i.e. to rounding, and
         ``f_s`` at the final iterate: what numerical differentiation of the reduced plant needs.
@@ -904,7 +968,7 @@ class _PySolver:
         return x, dxs
 
     def _chord(self, xs: Array, z: Array, u: Array) -> tuple[Array, Array, Array]:
-        """Simplified Newton from ``z``: ``(z, last update, f before it)`` (the loop of :func:`_solve`)."""
+        """Simplified Newton from ``z``: ``(z, last update, f before it)`` (the loop of :func:`_qss_run`)."""
         sp = self.spec
         eta = max(self.eta, 1e-16) ** 0.8  # eta_0 from the previous solve ([3] sec. IV.8)
         r_prev = 0.0
@@ -1271,7 +1335,11 @@ class QSSPlant(Plant):
         self._solver.reset(xs0, z0, u0)
         self._z0 = z0.copy()
         self.last_run: dict[str, int] = {}
+        # the parent as numba functions: the compiled solver (RK4 runs, trajectories, and the right-hand
+        # side that a scipy integrator calls)
+        self._model = plant.compiled_model()
         self._compiled = isinstance(plant, CompiledPlant)
+        self._buf: Array | None = None
         if integrator is None:
             integrator = self._default_integrator(x0, u0)
         self.integrator = integrator
@@ -1342,9 +1410,54 @@ class QSSPlant(Plant):
             No attracting quasi-steady state near the previous one (see the module docstring).
         """
         xs = np.asarray(x, dtype=float)
-        return self._solver.solve(xs, np.asarray(u, dtype=float), polish=self._polish)[1]
+        u = np.asarray(u, dtype=float)
+        if self._model is None or self._polish:
+            return self._solver.solve(xs, u, polish=self._polish)[1]
+        return self._compiled_rhs(xs, u)
 
     _polish = False
+
+    def _kernels(self) -> tuple[Any, Array]:
+        """The parent's compiled model as the solver takes it: ``([f, h], p)``."""
+        f, h, p = self._model  # type: ignore[misc]
+        return _kernel_list(f, h), p
+
+    def _jac_fun(self) -> Any:
+        """No Jacobian for a stiff scipy solver when the compiled right-hand side is there: the solver's
+        own differences cost ``ns`` calls of it (a few hundred microseconds on the VCC), where the
+        exact tangent (:meth:`jacobians`) solves the manifold to rounding and takes the parent's exact
+        Jacobian (7 ms on the VCC)."""
+        return None if self._model is not None else super()._jac_fun()
+
+    def _fresh(self) -> Array:
+        """A new memory for the compiled solver (:func:`_newton_buffer`)."""
+        sp = self._spec
+        return _newton_buffer(sp.S.size, sp.Z.size, sp.uscale.size)
+
+    def _compiled_rhs(self, xs: Array, u: Array) -> Array:
+        """:meth:`rhs` by the compiled solver (``mode = 2`` of :func:`_qss_run`), its memory kept in
+        ``self._buf`` from one call to the next (:meth:`_restart` renews it)."""
+        if xs.shape != (self.nx,) or u.shape != (self.nu,):
+            raise DimensionError(f"x and u have shapes {xs.shape} and {u.shape} but {self.name} needs ({self.nx},) "
+                                 f"and ({self.nu},)")  # fmt: skip
+        if self._buf is None:
+            self._buf = self._fresh()
+        kern, p = self._kernels()
+        X = np.empty((1, self.parent.nx))
+        dxs = np.empty((1, self.nx))
+        info = np.zeros(4, dtype=np.int64)
+        z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
+        _compiled_run()(
+            kern, np.ascontiguousarray(xs).reshape(1, -1), np.ascontiguousarray(u).reshape(1, -1), p, z0,
+            *self._spec.arrays(), self.tol, self.max_iter, 2, 0.0, 1, X, dxs, info, self._buf,
+        )  # fmt: skip
+        if info[0] == _NONFINITE:
+            # the parent refused an iterate (NaN rates): the Python solver, on the same manifold, names
+            # what it refused (a collapsed zone, a pressure outside the property fits) or finds the root
+            return self._solver.solve(xs, u)[1]
+        if info[0] != _OK:
+            raise _failure(self.parent, self._spec, int(info[0]), xs, u)
+        return dxs[0]
 
     def output(self, x: Array, u: Array) -> Array:
         """``y = h(x_s, z*(x_s, u), u)``, shape (ny,)."""
@@ -1379,14 +1492,14 @@ class QSSPlant(Plant):
         if N == 0:
             return np.empty((0, self.parent.nx)), np.empty((0, self.ny))
         self._restart(Xs[0], U[0])  # the same start for the same trajectory: reproducible
-        if self._compiled:
-            f, h = self.parent._kernels()  # type: ignore[attr-defined]
+        if self._model is not None:
+            kern, p = self._kernels()
             X = np.empty((N, self.parent.nx))
             Y = np.empty((N, self.ny))
             info = np.zeros(4, dtype=np.int64)
             z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
             run = _compiled_run()
-            run(f, h, Xs, U, self._p, z0, *self._spec.arrays(), self.tol, self.max_iter, 1, 0.0, 1, X, Y, info)
+            run(kern, Xs, U, p, z0, *self._spec.arrays(), self.tol, self.max_iter, 1, 0.0, 1, X, Y, info, self._fresh())
             if info[0] != _OK:
                 k = int(info[1])
                 raise _failure(self.parent, self._spec, int(info[0]), Xs[k], U[k])
@@ -1521,13 +1634,14 @@ class QSSPlant(Plant):
         self._solver.reset(self.op.x[sp.S], self._z0, self.op.u)
         x = self._solver.solve(xs, u)[0]
         self._solver.reset(xs, x[sp.Z], u)
+        self._buf = None  # the compiled solver starts from the same point
 
     def _simulate_rk4(self, x0: Array, U: Array, dt: float, integ: Integrator) -> Array:
         """Fixed-step RK4 (``nsub = ceil(dt / max_step)`` steps per sample): compiled for a compiled
         parent (:func:`_qss_run`), else the same scheme in Python on :meth:`rhs`."""
         N = U.shape[0]
         nsub = max(1, math.ceil(dt / integ.max_step - 1e-9))
-        if not self._compiled:
+        if self._model is None:
             # classical RK4 (Hairer, Norsett & Wanner, Solving ODE I, Table 1.2)
             h = dt / nsub
             X = np.empty((N + 1, self.nx))
@@ -1543,13 +1657,14 @@ class QSSPlant(Plant):
                     x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 X[k + 1] = x
             return X
-        f, _ = self.parent._kernels()  # type: ignore[attr-defined]
+        kern, p = self._kernels()
         Xs = np.full((N + 1, self.nx), np.nan)
         info = np.zeros(4, dtype=np.int64)
         z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
         _compiled_run()(
-            f, f, np.ascontiguousarray(x0).reshape(1, -1), np.ascontiguousarray(U), self._p, z0,
+            kern, np.ascontiguousarray(x0).reshape(1, -1), np.ascontiguousarray(U), p, z0,
             *self._spec.arrays(), self.tol, self.max_iter, 0, float(dt), nsub, Xs, np.empty((0, self.ny)), info,
+            self._fresh(),
         )  # fmt: skip
         self.last_run = {"jacobian_evaluations": int(info[2]), "residual_evaluations": int(info[3])}
         if info[0] != _OK:

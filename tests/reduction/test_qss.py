@@ -11,7 +11,7 @@ import pytest
 
 from plants import get_plant
 from plants.base import Integrator
-from plants.rig import Excitation, experiment
+from plants.rig import Excitation, excitation_signal, experiment
 from reduction import freqresp, residualize
 from reduction.plants import plant_splits, qss_plant, rate_coordinates
 from reduction.qss import QSSPlant, RateCoordinate
@@ -235,22 +235,81 @@ def test_operating_point_is_the_parents_restricted(plant):
     assert np.all(np.abs(q.rhs(0.0, opq.x, opq.u)) <= 1e-9 * q.state_scale * 200.0)
 
 
+def _without_kernels(p):
+    """The same plant without :meth:`compiled_model`: what the QSS plant of a plant written in plain
+    Python (no numba kernels) runs on, its Python solver."""
+    cls = type(f"{type(p).__name__}InPython", (type(p),), {"compiled_model": lambda self: None})
+    return cls(p.params)
+
+
 def test_compiled_and_python_paths_agree(plant):
     p = plant("servo_cylinder")
     op = p.operating_point()
     q = qss_plant(p, "R2")
+    qp = qss_plant(_without_kernels(p), "R2")
     rng = np.random.default_rng(5)
     U = op.u + 2e-3 * np.repeat(np.sign(rng.standard_normal(15)), 20)[:, None]
+    tight = Integrator("LSODA", rtol=1e-10, atol_scale=1e-10)
     X_rk4 = q.simulate(q.restrict(op.x), U, 1e-3)  # compiled RK4, numba Newton (finite differences)
-    X_lsoda = q.simulate(q.restrict(op.x), U, 1e-3, integrator=Integrator("LSODA", rtol=1e-10, atol_scale=1e-10))
-    # two integrators and two solvers: the difference is RK4's error at 1 ms (|lambda| h = 0.15 on
-    # the spool pole, larger where v crosses the 1 mm/s friction smoothing): within the 1e-4 of the
-    # output range that the plants' own RK4 steps are chosen for (plants/servo_cylinder.py)
+    X_lsoda = q.simulate(q.restrict(op.x), U, 1e-3, integrator=tight)  # LSODA on the compiled rhs
+    X_py = qp.simulate(q.restrict(op.x), U, 1e-3, integrator=tight)  # LSODA on the Python solver
+    # two integrators: the difference is RK4's error at 1 ms (|lambda| h = 0.15 on the spool pole,
+    # larger where v crosses the 1 mm/s friction smoothing): within the 1e-4 of the output range that
+    # the plants' own RK4 steps are chosen for (plants/servo_cylinder.py)
     assert np.max(np.abs(X_rk4[:, 0] - X_lsoda[:, 0])) < 1e-4 * np.ptp(X_lsoda[:, 0])
+    # two solvers of one manifold, each to its tolerance (1e-8 of the scales): measured 2e-9
+    assert np.max(np.abs(X_py - X_lsoda) / q.state_scale) < 1e-7
     Xf = q.lift_trajectory(X_rk4[:-1], U)
     np.testing.assert_array_equal(Xf[:, [0, 3]], X_rk4[:-1])
     Y = q.outputs_of(X_rk4[:-1], U)
     np.testing.assert_allclose(Y[7], p.output(Xf[7], U[7]), rtol=1e-12)
+    assert np.max(np.abs(qp.lift_trajectory(X_rk4[:-1], U) - Xf) / p.state_scale) < 1e-7  # measured 5e-9
+
+
+def test_vcc_compiled_right_hand_side(plant):
+    """The VCC (a scipy-integrated plant) runs its QSS plant on the compiled solver: LSODA calls it
+    once per right-hand side. It agrees with the Python solver on the 600 s rig PRBS, is
+    reproducible, and a state the plant refuses is named as the plant names it."""
+    p = plant("vapor_compression")
+    op = p.operating_point()
+    q = qss_plant(p, "SP6", op=op, jacobian="differences")
+    qp = qss_plant(_without_kernels(p), "SP6", op=op, jacobian="differences")
+    assert q._jac_fun() is None and qp._jac_fun() is not None  # LSODA's own differences of the cheap rhs
+    rd = p.rig_defaults
+    exc = Excitation("prbs", 300.0, rd.dt, dict(rd.amplitude), clock=rd.clock, order=rd.order, seed=0)
+    U = excitation_signal(p, exc, op.u)
+    xs0 = q.restrict(op.x)
+    X = q.simulate(xs0, U, rd.dt)
+    np.testing.assert_array_equal(q.simulate(xs0, U, rd.dt), X)  # the same memory at every start
+    Xp = qp.simulate(xs0, U, rd.dt)
+    Y, Yp = q.outputs_of(X[:-1], U), qp.outputs_of(Xp[:-1], U)
+    # measured 5e-6 of the output ranges (the integrator's error test sees two slightly different
+    # right-hand sides, each within the Newton tolerance)
+    assert np.max(np.abs(Y - Yp) / np.ptp(Yp, axis=0)) < 1e-4
+    # rates at points of the trajectory: the two solvers to their tolerance
+    for k in (0, 57, 133, 250):
+        np.testing.assert_allclose(q.rhs(0.0, X[k], U[k]), qp.rhs(0.0, X[k], U[k]), rtol=1e-5,
+                                   atol=1e-7 * np.abs(qp.rhs(0.0, X[k], U[k])).max())  # fmt: skip
+    xs = xs0.copy()
+    xs[0] = 7.995  # Le1: the superheated zone 5 mm long
+    with pytest.raises(PlantError, match="zone e2"):
+        q.rhs(0.0, xs, op.u)
+
+
+def test_the_compiled_solvers_memory_is_one_flat_buffer():
+    """The compiled solver keeps its memory (predictor, Jacobian, counters) in one vector between
+    calls: the views partition it exactly, and a fresh one has nothing evaluated."""
+    from reduction.qss import _newton_buffer, _newton_views
+
+    ns, nf, nu = 3, 2, 4
+    buf = _newton_buffer(ns, nf, nu)
+    views = _newton_views(buf, ns, nf, nu)
+    assert [v.shape for v in views] == [(nf,), (ns,), (nu,), (nf, nf), (nf, ns), (nf, nu), (ns, nf), (5,), (nf,),
+                                        (ns,), (nu,)]  # fmt: skip
+    np.testing.assert_array_equal(views[7], [1.0, 0.0, 0.0, -1.0, 0.0])  # eta_0 = 1, no evaluations, not anchored
+    for i, v in enumerate(views):
+        v[...] = i + 1.0
+    assert np.all(buf > 0) and buf.sum() == sum((i + 1.0) * v.size for i, v in enumerate(views))
 
 
 def test_default_step_keeps_the_parents_lambda_h(plant):
