@@ -101,7 +101,7 @@ from numba import float64, int64, njit, typed, types, void
 from numpy.typing import ArrayLike, NDArray
 
 from plants._integrate import FUNC_TYPE
-from plants.base import CompiledPlant, Integrator, OperatingPoint, Plant
+from plants.base import Integrator, OperatingPoint, Plant
 from reduction._linalg import is_hurwitz, scaled_inverse
 from reduction.singular_perturbation import residualize
 from sysid.errors import DimensionError, OptionError, PlantError
@@ -513,9 +513,9 @@ _SPEC_SIG = (int64[::1], int64[::1], float64[:, ::1], int64[::1], float64[::1], 
 #: the parent's kernels ``[f, h]`` reach the compiled solver in a typed list: numba unboxes a
 #: first-class function argument in about 30 us, a typed list in under 1 us (measured), and a scipy
 #: integrator calls the solver once per right-hand side
-KERNELS_TYPE = types.ListType(FUNC_TYPE)
+_KERNELS_TYPE = types.ListType(FUNC_TYPE)
 _ENTRY_SIG = void(
-    KERNELS_TYPE,
+    _KERNELS_TYPE,
     float64[:, ::1],
     float64[:, ::1],
     float64[::1],
@@ -772,7 +772,7 @@ def _kernel_pair(f, h):  # pragma: no cover - compiled by _kernel_list
 
 @functools.cache
 def _kernel_list(f: Any, h: Any) -> Any:
-    """``[f, h]`` as the typed list of :data:`KERNELS_TYPE`, made once per pair of kernels by the
+    """``[f, h]`` as the typed list of :data:`_KERNELS_TYPE`, made once per pair of kernels by the
     compiled (and disk-cached) :func:`_kernel_pair`: the typed list's methods for this item type,
     compiled when called from Python, would cost 1.3 s in every process."""
     return _pair_builder()(f, h)
@@ -781,7 +781,7 @@ def _kernel_list(f: Any, h: Any) -> Any:
 @functools.cache
 def _pair_builder() -> Any:
     """:func:`_kernel_pair` compiled on first use (as :func:`_compiled_run`)."""
-    return njit(KERNELS_TYPE(FUNC_TYPE, FUNC_TYPE), cache=True)(_kernel_pair)
+    return njit(_KERNELS_TYPE(FUNC_TYPE, FUNC_TYPE), cache=True)(_kernel_pair)
 
 
 @functools.cache
@@ -1338,7 +1338,6 @@ class QSSPlant(Plant):
         # the parent as numba functions: the compiled solver (RK4 runs, trajectories, and the right-hand
         # side that a scipy integrator calls)
         self._model = plant.compiled_model()
-        self._compiled = isinstance(plant, CompiledPlant)
         self._buf: Array | None = None
         if integrator is None:
             integrator = self._default_integrator(x0, u0)
@@ -1355,7 +1354,7 @@ class QSSPlant(Plant):
         unsafe where the reduced plant stiffens, e.g. the VCC's superheated zone shrinking).
         """
         pint = self.parent.integrator
-        if not (self._compiled and pint.method == "rk4"):
+        if not (self._model is not None and pint.method == "rk4"):
             return pint
         A_red = np.asarray(self._tangent(self.op.x[self._spec.S], u0, x=x0)[0])
         rho_red = float(np.max(np.abs(np.linalg.eigvals(A_red)))) if A_red.size else 0.0
