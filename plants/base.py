@@ -47,6 +47,7 @@ __all__ = [
     "OperatingPoint",
     "Plant",
     "CompiledPlant",
+    "kernel_array",
     "ssqrt",
 ]
 
@@ -678,7 +679,7 @@ class Plant(ABC):
 
     # -- simulation -------------------------------------------------------------------------------
     def _vec(self, a: ArrayLike, n: int, what: str) -> Array:
-        v = _writable(np.asarray(a, dtype=float).ravel())
+        v = kernel_array(np.asarray(a, dtype=float).ravel())
         if v.shape != (n,):
             raise DimensionError(f"{what} has {v.size} entries but {self.name} has {n}")
         if not np.all(np.isfinite(v)):
@@ -686,7 +687,7 @@ class Plant(ABC):
         return v
 
     def _check_inputs(self, U: ArrayLike) -> Array:
-        U = _writable(U)
+        U = kernel_array(U)
         if U.ndim == 1 and self.nu == 1:
             U = U[:, None]
         if U.ndim != 2 or U.shape[1] != self.nu:
@@ -913,8 +914,10 @@ class Plant(ABC):
         }
 
 
-def _writable(a: ArrayLike) -> Array:
-    """A C-contiguous, writable float64 array (numba's typed kernels refuse read-only views)."""
+def kernel_array(a: ArrayLike) -> Array:
+    """``a`` as a C-contiguous, writable float64 array, copied only when it is not one: the one array
+    type the numba kernels and drivers are compiled (and cached) for; their typed signatures refuse
+    read-only and strided views."""
     return np.require(a, dtype=np.float64, requirements=["C", "W"])
 
 
@@ -941,20 +944,20 @@ class CompiledPlant(Plant):
     def rhs(self, t: float, x: Array, u: Array) -> Array:
         f, _ = self._kernels()
         out = np.empty(self.nx)
-        f(_writable(x), _writable(u), self._p, out)
+        f(kernel_array(x), kernel_array(u), self._p, out)
         return out
 
     def output(self, x: Array, u: Array) -> Array:
         _, h = self._kernels()
         out = np.empty(self.ny)
-        h(_writable(x), _writable(u), self._p, out)
+        h(kernel_array(x), kernel_array(u), self._p, out)
         return out
 
     def outputs_of(self, X: Array, U: Array) -> Array:
         from plants._integrate import outputs
 
         _, h = self._kernels()
-        return outputs(h, _writable(X), _writable(U), self._p, self.ny)
+        return outputs(h, kernel_array(X), kernel_array(U), self._p, self.ny)
 
     def _simulate_rk4(self, x0: Array, U: Array, dt: float, integ: Integrator) -> Array:
         from plants._integrate import rk4_zoh

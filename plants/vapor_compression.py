@@ -77,7 +77,7 @@ from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 
 from plants._integrate import RHS_SIG
-from plants.base import Channel, Integrator, OperatingPoint, Parameters, Plant, Split, param
+from plants.base import Channel, Integrator, OperatingPoint, Parameters, Plant, Split, kernel_array, param
 from plants.r134a import load_fits, log_pressure, poly, poly2
 from plants.rig import RigDefaults, Sensor
 from sysid.errors import DimensionError, OptionError, PlantError
@@ -522,15 +522,15 @@ def _jac_kernel(x, u, c, S, FV, FL, FS, h, dx, J, L):  # pragma: no cover - comp
     return -1
 
 
-#: the packed parameter vector of the RHS_SIG kernels: a header of array sizes, then the arrays
-_PACK_HEADER = 12
+#: the packed parameter vector of the RHS_SIG kernels: a header of the arrays' sizes, then the arrays
+_PACK_HEADER = 11
 
 
 def _pack(c: Array, fits: tuple[Array, Array, Array, Array], h: Array) -> Array:
-    """``[len c, sat rows, sat cols, vap dims (3), liq dims (3), len scal, len h, 0, c, sat, vap, liq, scal,
-    h]``: the constants, property fits and inner steps in one vector (:func:`_unpack`)."""
+    """``[len c, sat rows, sat cols, vap dims (3), liq dims (3), len scal, len h, c, sat, vap, liq, scal, h]``:
+    the constants, property fits and inner steps in one vector (:func:`_unpack`)."""
     sat, vap, liq, scal = fits
-    head = [c.size, *sat.shape, *vap.shape, *liq.shape, scal.size, h.size, 0]
+    head = [c.size, *sat.shape, *vap.shape, *liq.shape, scal.size, h.size]
     return np.concatenate([np.asarray(head, dtype=float), c, sat.ravel(), vap.ravel(), liq.ravel(), scal, h])
 
 
@@ -564,7 +564,7 @@ def _packed_rhs(x, u, p, out):  # pragma: no cover - compiled by _packed_kernels
 def _packed_output(x, u, p, y):  # pragma: no cover - compiled by _packed_kernels
     """The outputs ``h(x, u)`` in the :data:`plants._integrate.RHS_SIG` form on the packed vector."""
     c, S, FV, FL, FS, _ = _unpack(p)
-    z = _zones(x[0], x[1], x[2], x[5], x[6], x[7], c, S, FV, FL, FS)
+    z = _zones(x[XR[0]], x[XR[1]], x[XR[2]], x[XR[3]], x[XR[4]], x[XR[5]], c, S, FV, FL, FS)
     V = np.empty(NZ)
     for i in range(NZ):
         V[i] = z[i]
@@ -577,14 +577,6 @@ def _packed_kernels() -> tuple[Any, Any]:
     :data:`plants._integrate.RHS_SIG` on first use (not at import: the kernel takes seconds to compile
     on a cold numba cache, and only the compiled quasi-steady-state solver needs this form)."""
     return njit(RHS_SIG, cache=True)(_packed_rhs), njit(RHS_SIG, cache=True)(_packed_output)
-
-
-def _kernel_arg(a: ArrayLike) -> Array:
-    """A C-contiguous, writable float64 array: the one array type the kernels are compiled (and cached) for."""
-    a = np.asarray(a, dtype=np.float64)
-    if not (a.flags.c_contiguous and a.flags.writeable):
-        a = np.array(a, dtype=np.float64, order="C")
-    return a
 
 
 # ---------------------------------------------------------------------------------------------
@@ -860,7 +852,7 @@ class VaporCompression(Plant):
         DimensionError
             ``x`` or ``u`` of the wrong size (the kernel does not check bounds).
         """
-        x, u = _kernel_arg(x), _kernel_arg(u)
+        x, u = kernel_array(x), kernel_array(u)
         if x.shape != (11,) or u.shape != (4,):
             raise DimensionError(f"x and u have shapes {x.shape} and {u.shape} but {self.name} needs (11,) and (4,)")
         out = np.empty(11)
@@ -885,7 +877,7 @@ class VaporCompression(Plant):
 
         def jac(x: Array, u: Array) -> Array:
             J = np.empty((11, 11))
-            s = _jac_kernel(_kernel_arg(x), _kernel_arg(u), self._c, *self._fits, self._h, dx, J, self._L)
+            s = _jac_kernel(kernel_array(x), kernel_array(u), self._c, *self._fits, self._h, dx, J, self._L)
             if s >= 0:
                 raise self._collapse(s, self._L, x)
             return J
