@@ -98,10 +98,11 @@ from typing import Any, Literal
 import control
 import numpy as np
 from numba import float64, int64, njit, typed, types, void
+from numba.extending import register_jitable
 from numpy.typing import ArrayLike, NDArray
 
 from plants._integrate import FUNC_TYPE
-from plants.base import Integrator, OperatingPoint, Plant
+from plants.base import Integrator, OperatingPoint, Plant, kernel_array
 from reduction._linalg import is_hurwitz, scaled_inverse
 from reduction.singular_perturbation import residualize
 from sysid.errors import DimensionError, OptionError, PlantError
@@ -214,15 +215,17 @@ def _workspace(nx, ns, nf, nu):  # pragma: no cover - compiled
     )
 
 
-def _state_size(ns: int, nf: int, nu: int) -> int:
-    """Length of the flat Newton state of :func:`_newton_views`."""
-    return 2 * (nf + ns + nu) + nf * (nf + 2 * ns + nu) + 5
+@register_jitable
+def _state_sizes(ns, nf, nu):
+    """Sizes of the pieces of the flat Newton state, in the order of :func:`_newton_views`."""
+    return (nf, ns, nu, nf * nf, nf * ns, nf * nu, ns * nf, 5, nf, ns, nu)
 
 
 def _newton_buffer(ns: int, nf: int, nu: int) -> Array:
     """A fresh Newton state (flat, for :func:`_newton_views`): nothing evaluated yet."""
-    buf = np.zeros(_state_size(ns, nf, nu))
-    a = nf + ns + nu + nf * (nf + 2 * ns + nu)  # where the counters start
+    sizes = _state_sizes(ns, nf, nu)
+    buf = np.zeros(sum(sizes))
+    a = sum(sizes[:7])  # the counters (eighth piece)
     buf[a : a + 5] = (1.0, 0.0, 0.0, -1.0, 0.0)
     return buf
 
@@ -232,8 +235,8 @@ def _newton_views(buf, ns, nf, nu):  # pragma: no cover - compiled
     """The solver's memory, as views of the flat ``buf`` (so that it persists between calls): predictor
     anchor (z, x_s, u), G_z^-1, K, K_u, df_s/dz, [eta_old, Jacobian evaluations, residual evaluations,
     -1 if the boundary layer was attracting where the Jacobian was last evaluated else +1, 1 once the
-    predictor is anchored], and the point (z, x_s, u) where the Jacobian was last evaluated."""
-    sizes = (nf, ns, nu, nf * nf, nf * ns, nf * nu, ns * nf, 5, nf, ns, nu)
+    predictor is anchored at a root], and the point (z, x_s, u) where the Jacobian was last evaluated."""
+    sizes = _state_sizes(ns, nf, nu)
     v = []
     a = 0
     for n in sizes:
@@ -582,7 +585,8 @@ def _qss_run(
     status = _OK
     if mem[4] == 0.0:
         status = _start(f, S, Z, Cf, rk, rg, xscale, uscale, xs, z0, U[0], p, st, ws)
-        mem[4] = 1.0
+        if status == _OK:
+            mem[4] = 1.0
     k = 0
     sub = 0
     stage = 0
@@ -788,8 +792,8 @@ def _pair_builder() -> Any:
 def _compiled_run() -> Any:
     """:func:`_qss_run` compiled for :data:`_ENTRY_SIG` on first use, not at import.
 
-    The explicit signature gives one machine-code version for every parent kernel (a first-class
-    function argument); compiled eagerly, it cost every process that imports :mod:`reduction`
+    The explicit signature gives one machine-code version for every parent (its kernels are
+    first-class functions in a typed list); compiled eagerly, it cost every process that imports :mod:`reduction`
     about 15 s on a cold numba cache, though only the compiled QSS path needs it.
     """
     return njit(_ENTRY_SIG, cache=True)(_qss_run)
@@ -1197,8 +1201,9 @@ class QSSPlant(Plant):
         Default: compiled RK4 for a compiled parent (the parent's step times the ratio of the
         parent's to the reduced plant's fastest rate at ``op``), else the parent's integrator.
     jacobian : {"plant", "differences"}
-        Newton Jacobian of the Python solver (:meth:`rhs`, :meth:`lift`; the compiled path
-        always differences): ``"plant"`` uses ``plant.jacobians`` where the plant defines it,
+        Newton Jacobian of the Python solver (:meth:`lift`, :meth:`output`, and :meth:`rhs` of a
+        parent without :meth:`~plants.base.Plant.compiled_model`; the compiled solver always
+        differences): ``"plant"`` uses ``plant.jacobians`` where the plant defines it,
         ``"differences"`` forward differences of ``plant.rhs`` (cheaper when the analytic
         Jacobian costs more than ``nx + nu`` right-hand sides). Linearisations always use the
         plant's exact Jacobian when it has one.
@@ -1216,7 +1221,8 @@ class QSSPlant(Plant):
     op : OperatingPoint
         The parent's operating point.
     last_run : dict
-        Counters of the last compiled simulation (Jacobian and residual evaluations).
+        Counters of the compiled solver in the last simulation (Jacobian and residual
+        evaluations); empty after a run on the Python solver.
 
     Raises
     ------
@@ -1324,7 +1330,6 @@ class QSSPlant(Plant):
             rd = dataclasses.replace(rd, centering={k: v for k, v in rd.centering.items() if v[0] in slow_t})
         self.rig_defaults = rd
         super().__init__(plant.params)
-        self._p = plant._p
 
         # the manifold at the operating point: coordinates independent, boundary layer attracting
         self.op = op
@@ -1435,28 +1440,48 @@ class QSSPlant(Plant):
 
     def _compiled_rhs(self, xs: Array, u: Array) -> Array:
         """:meth:`rhs` by the compiled solver (``mode = 2`` of :func:`_qss_run`), its memory kept in
-        ``self._buf`` from one call to the next (:meth:`_restart` renews it)."""
+        ``self._buf`` from one call to the next (:meth:`_restart` renews it).
+
+        Fresh memory is anchored at the Python solver's last root (a point on the manifold, where
+        the boundary layer is checked); memory left by a failed call is dropped.
+        """
         if xs.shape != (self.nx,) or u.shape != (self.nu,):
             raise DimensionError(f"x and u have shapes {xs.shape} and {u.shape} but {self.name} needs ({self.nx},) "
                                  f"and ({self.nu},)")  # fmt: skip
         if self._buf is None:
+            za, xa, ua = self._solver.anchor  # type: ignore[misc]
             self._buf = self._fresh()
+            self._rhs_call(xa, ua, za)
+        status, dxs = self._rhs_call(xs, u, None)
+        if status == _OK:
+            return dxs
+        sp = self._spec
+        zr, xsr, ur = (v.copy() for v in _newton_views(self._buf, sp.S.size, sp.Z.size, sp.uscale.size)[:3])
+        self._buf = None
+        if status == _NONFINITE:
+            # the parent refused an iterate (NaN rates): the Python solver, anchored at the compiled
+            # one's last root, names what it refused (a collapsed zone, a pressure outside the property
+            # fits) or finds the root
+            self._solver.reset(xsr, zr, ur)
+            return self._solver.solve(xs, u)[1]
+        raise _failure(self.parent, sp, status, xs, u)
+
+    def _rhs_call(self, xs: Array, u: Array, z0: Array | None) -> tuple[int, Array]:
+        """One ``mode = 2`` call on ``self._buf`` (``z0`` anchors fresh memory): ``(status, dx_s/dt)``;
+        raises the solver's error when anchoring fails."""
         kern, p = self._kernels()
         X = np.empty((1, self.parent.nx))
         dxs = np.empty((1, self.nx))
         info = np.zeros(4, dtype=np.int64)
-        z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
         _compiled_run()(
-            kern, np.ascontiguousarray(xs).reshape(1, -1), np.ascontiguousarray(u).reshape(1, -1), p, z0,
+            kern, kernel_array(xs).reshape(1, -1), kernel_array(u).reshape(1, -1), p,
+            np.zeros(self._spec.Z.size) if z0 is None else kernel_array(z0),
             *self._spec.arrays(), self.tol, self.max_iter, 2, 0.0, 1, X, dxs, info, self._buf,
         )  # fmt: skip
-        if info[0] == _NONFINITE:
-            # the parent refused an iterate (NaN rates): the Python solver, on the same manifold, names
-            # what it refused (a collapsed zone, a pressure outside the property fits) or finds the root
-            return self._solver.solve(xs, u)[1]
-        if info[0] != _OK:
+        if z0 is not None and info[0] != _OK:
+            self._buf = None
             raise _failure(self.parent, self._spec, int(info[0]), xs, u)
-        return dxs[0]
+        return int(info[0]), dxs[0]
 
     def output(self, x: Array, u: Array) -> Array:
         """``y = h(x_s, z*(x_s, u), u)``, shape (ny,)."""
@@ -1483,8 +1508,8 @@ class QSSPlant(Plant):
         return self._walk(X, U)[1]
 
     def _walk(self, Xs: ArrayLike, U: ArrayLike) -> tuple[Array, Array]:
-        Xs = np.ascontiguousarray(np.asarray(Xs, dtype=float).reshape(-1, self.nx))
-        U = np.ascontiguousarray(np.asarray(U, dtype=float).reshape(-1, self.nu))
+        Xs = kernel_array(np.asarray(Xs, dtype=float).reshape(-1, self.nx))
+        U = kernel_array(np.asarray(U, dtype=float).reshape(-1, self.nu))
         if Xs.shape[0] != U.shape[0]:
             raise DimensionError(f"X has {Xs.shape[0]} rows but U has {U.shape[0]}; give one input per state")
         N = Xs.shape[0]
@@ -1625,7 +1650,13 @@ class QSSPlant(Plant):
         so equal arguments give identical results.
         """
         self._restart(self._vec(x0, self.nx, "x0"), self._check_inputs(U)[0])
-        return super().simulate(x0, U, dt, integrator=integrator)
+        self.last_run = {}
+        X = super().simulate(x0, U, dt, integrator=integrator)
+        if not self.last_run and self._buf is not None:  # a scipy integrator on the compiled rhs
+            sp = self._spec
+            mem = _newton_views(self._buf, sp.S.size, sp.Z.size, sp.uscale.size)[7]
+            self.last_run = {"jacobian_evaluations": int(mem[1]), "residual_evaluations": int(mem[2])}
+        return X
 
     def _restart(self, xs: Array, u: Array) -> None:
         """Restart the Python solver at ``(x_s, u)`` from the predictor of the operating point."""

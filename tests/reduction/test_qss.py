@@ -268,7 +268,7 @@ def test_compiled_and_python_paths_agree(plant):
 
 def test_vcc_compiled_right_hand_side(plant):
     """The VCC (a scipy-integrated plant) runs its QSS plant on the compiled solver: LSODA calls it
-    once per right-hand side. It agrees with the Python solver on the 600 s rig PRBS, is
+    once per right-hand side. It agrees with the Python solver on 300 s of the rig PRBS, is
     reproducible, and a state the plant refuses is named as the plant names it."""
     p = plant("vapor_compression")
     op = p.operating_point()
@@ -294,6 +294,40 @@ def test_vcc_compiled_right_hand_side(plant):
     xs[0] = 7.995  # Le1: the superheated zone 5 mm long
     with pytest.raises(PlantError, match="zone e2"):
         q.rhs(0.0, xs, op.u)
+
+
+def test_compiled_rhs_from_fresh_memory_after_a_failure_and_on_read_only_arrays(plant):
+    """Direct calls of the compiled rhs, outside a simulation: fresh memory far from the operating
+    point, the call after a refused state, read-only inputs; each as the Python solver gives it."""
+    p = plant("vapor_compression")
+    op = p.operating_point()
+    q = qss_plant(p, "SP6", op=op, jacobian="differences")
+    qp = qss_plant(_without_kernels(p), "SP6", op=op, jacobian="differences")
+    xs0 = q.restrict(op.x)
+
+    def same(a, b):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6 * np.abs(b).max())
+
+    far = xs0 + 0.5 * q.state_scale  # fresh memory anchors at the last root, not at this point
+    same(q.rhs(0.0, far, op.u), qp.rhs(0.0, far, op.u))
+    bad = xs0.copy()
+    bad[0] = 7.995
+    with pytest.raises(PlantError, match="zone e2"):
+        q.rhs(0.0, bad, op.u)
+    near = xs0 + 0.02 * q.state_scale  # the failed call's memory is not reused
+    same(q.rhs(0.0, near, op.u), qp.rhs(0.0, near, op.u))
+    ro_x, ro_u = near.copy(), op.u.copy()
+    ro_x.setflags(write=False)
+    ro_u.setflags(write=False)
+    same(q.rhs(0.0, ro_x, ro_u), qp.rhs(0.0, near, op.u))
+    X, U = np.tile(near, (3, 1)), np.tile(op.u, (3, 1))
+    X.setflags(write=False)
+    U.setflags(write=False)
+    np.testing.assert_allclose(q.outputs_of(X, U), qp.outputs_of(X, U), rtol=1e-9)
+    # the counters of the compiled solver after a scipy run, none after a Python one
+    q.simulate(xs0, np.tile(op.u, (5, 1)), 1.0)
+    qp.simulate(xs0, np.tile(op.u, (5, 1)), 1.0)
+    assert q.last_run["residual_evaluations"] > 0 and qp.last_run == {}
 
 
 def test_the_compiled_solvers_memory_is_one_flat_buffer():
