@@ -274,6 +274,10 @@ def _nonlinear_comparison(plant: Any, qss: Any, duration: float | None) -> dict[
     exc = Excitation("prbs", T, rd.dt, dict(rd.amplitude), clock=rd.clock, order=rd.order, seed=0)
     U = excitation_signal(plant, exc, op.u)
     progress(f"simulating {plant.name} and its quasi-steady-state plant for {T:g} s ...")
+    # two samples of each first: the wall times then leave out loading the compiled code (on a
+    # new machine, compiling it: seconds, once)
+    plant.outputs_of(plant.simulate(op.x, U[:2], rd.dt)[:-1], U[:2])
+    qss.outputs_of(qss.simulate(qss.restrict(op.x), U[:2], rd.dt)[:-1], U[:2])
     t0 = time.perf_counter()
     Y = plant.outputs_of(plant.simulate(op.x, U, rd.dt)[:-1], U)
     t1 = time.perf_counter()
@@ -470,7 +474,7 @@ def _print_nonlinear(nl: dict[str, Any], units: tuple[str, ...], outputs: tuple[
     print(
         f"nonlinear: quasi-steady-state plant against the full plant on the rig PRBS ({sig['duration']:g} s at "
         f"{sig['dt']:g} s, seed {sig['seed']}); wall time full {nl['wall_time_full_s']:.3g} s, reduced "
-        f"{nl['wall_time_reduced_s']:.3g} s"
+        f"{nl['wall_time_reduced_s']:.3g} s (compiled code loaded first)"
     )
     print(f"{'output':<14} {'unit':<6} {'max %':>10} {'nrmse':>8} {'nrmse_pp':>8}")
     for o, u in zip(outputs, units, strict=True):
