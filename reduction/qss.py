@@ -793,8 +793,8 @@ def _compiled_run() -> Any:
     """:func:`_qss_run` compiled for :data:`_ENTRY_SIG` on first use, not at import.
 
     The explicit signature gives one machine-code version for every parent (its kernels are
-    first-class functions in a typed list); compiled eagerly, it cost every process that imports :mod:`reduction`
-    about 15 s on a cold numba cache, though only the compiled QSS path needs it.
+    first-class functions in a typed list); compiled eagerly, it cost every process that imports
+    :mod:`reduction` about 15 s on a cold numba cache, though only the compiled QSS path needs it.
     """
     return njit(_ENTRY_SIG, cache=True)(_qss_run)
 
