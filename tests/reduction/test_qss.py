@@ -266,6 +266,23 @@ def test_compiled_and_python_paths_agree(plant):
     assert np.max(np.abs(qp.lift_trajectory(X_rk4[:-1], U) - Xf) / p.state_scale) < 1e-7  # measured 5e-9
 
 
+@pytest.mark.parametrize("name, split", SPLITS)
+def test_compiled_and_python_right_hand_sides_agree_on_every_split(plant, name, split):
+    """The compiled solver's rhs (what LSODA calls) against the Python solver's, at points 5 % of the
+    typical scales off the operating point: the same manifold to rounding (measured 1e-11 of the
+    largest rate at most, the quarter car's R4)."""
+    p = plant(name)
+    op = p.operating_point()
+    kw = {"jacobian": "differences"} if name == "vapor_compression" else {}
+    q, qp = qss_plant(p, split, op=op, **kw), qss_plant(_without_kernels(p), split, op=op, **kw)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        xs = q.restrict(op.x) + 0.05 * q.state_scale * rng.uniform(-1, 1, q.nx)
+        u = op.u + 0.05 * q.input_scale * rng.uniform(-1, 1, q.nu)
+        a, b = q.rhs(0.0, xs, u), qp.rhs(0.0, xs, u)
+        assert np.max(np.abs(a - b)) <= 1e-8 * np.abs(b).max() + 1e-14 * q.state_scale.max(), (a, b)
+
+
 def test_vcc_compiled_right_hand_side(plant):
     """The VCC (a scipy-integrated plant) runs its QSS plant on the compiled solver: LSODA calls it
     once per right-hand side. It agrees with the Python solver on 300 s of the rig PRBS, is
