@@ -1421,10 +1421,19 @@ class QSSPlant(Plant):
 
     _polish = False
 
-    def _kernels(self) -> tuple[Any, Array]:
-        """The parent's compiled model as the solver takes it: ``([f, h], p)``."""
+    def _run(
+        self, mode: int, Xin: Array, U: Array, z0: Array, Xs: Array, Y: Array, buf: Array, dt: float = 0.0,
+        nsub: int = 1,
+    ) -> NDArray[np.int64]:
+        """One call of the compiled solver :func:`_qss_run` on the parent's compiled model (the
+        arguments as it documents them); returns its ``info``."""
         f, h, p = self._model  # type: ignore[misc]
-        return _kernel_list(f, h), p
+        info = np.zeros(4, dtype=np.int64)
+        _compiled_run()(
+            _kernel_list(f, h), kernel_array(Xin), kernel_array(U), p, kernel_array(z0), *self._spec.arrays(),
+            self.tol, self.max_iter, mode, float(dt), int(nsub), Xs, Y, info, buf,
+        )  # fmt: skip
+        return info
 
     def _jac_fun(self) -> Any:
         """No Jacobian for a stiff scipy solver when the compiled right-hand side is there: the solver's
@@ -1469,15 +1478,10 @@ class QSSPlant(Plant):
     def _rhs_call(self, xs: Array, u: Array, z0: Array | None) -> tuple[int, Array]:
         """One ``mode = 2`` call on ``self._buf`` (``z0`` anchors fresh memory): ``(status, dx_s/dt)``;
         raises the solver's error when anchoring fails."""
-        kern, p = self._kernels()
         X = np.empty((1, self.parent.nx))
         dxs = np.empty((1, self.nx))
-        info = np.zeros(4, dtype=np.int64)
-        _compiled_run()(
-            kern, kernel_array(xs).reshape(1, -1), kernel_array(u).reshape(1, -1), p,
-            np.zeros(self._spec.Z.size) if z0 is None else kernel_array(z0),
-            *self._spec.arrays(), self.tol, self.max_iter, 2, 0.0, 1, X, dxs, info, self._buf,
-        )  # fmt: skip
+        z = np.zeros(self._spec.Z.size) if z0 is None else z0
+        info = self._run(2, xs.reshape(1, -1), u.reshape(1, -1), z, X, dxs, self._buf)  # type: ignore[arg-type]
         if z0 is not None and info[0] != _OK:
             self._buf = None
             raise _failure(self.parent, self._spec, int(info[0]), xs, u)
@@ -1517,13 +1521,9 @@ class QSSPlant(Plant):
             return np.empty((0, self.parent.nx)), np.empty((0, self.ny))
         self._restart(Xs[0], U[0])  # the same start for the same trajectory: reproducible
         if self._model is not None:
-            kern, p = self._kernels()
             X = np.empty((N, self.parent.nx))
             Y = np.empty((N, self.ny))
-            info = np.zeros(4, dtype=np.int64)
-            z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
-            run = _compiled_run()
-            run(kern, Xs, U, p, z0, *self._spec.arrays(), self.tol, self.max_iter, 1, 0.0, 1, X, Y, info, self._fresh())
+            info = self._run(1, Xs, U, self._solver.anchor[0], X, Y, self._fresh())  # type: ignore[index]
             if info[0] != _OK:
                 k = int(info[1])
                 raise _failure(self.parent, self._spec, int(info[0]), Xs[k], U[k])
@@ -1687,15 +1687,9 @@ class QSSPlant(Plant):
                     x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 X[k + 1] = x
             return X
-        kern, p = self._kernels()
         Xs = np.full((N + 1, self.nx), np.nan)
-        info = np.zeros(4, dtype=np.int64)
-        z0 = np.asarray(self._solver.anchor[0], dtype=float)  # type: ignore[index]
-        _compiled_run()(
-            kern, np.ascontiguousarray(x0).reshape(1, -1), np.ascontiguousarray(U), p, z0,
-            *self._spec.arrays(), self.tol, self.max_iter, 0, float(dt), nsub, Xs, np.empty((0, self.ny)), info,
-            self._fresh(),
-        )  # fmt: skip
+        z0 = self._solver.anchor[0]  # type: ignore[index]
+        info = self._run(0, np.reshape(x0, (1, -1)), U, z0, Xs, np.empty((0, self.ny)), self._fresh(), dt, nsub)
         self.last_run = {"jacobian_evaluations": int(info[2]), "residual_evaluations": int(info[3])}
         if info[0] != _OK:
             k = int(info[1])
