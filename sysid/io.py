@@ -427,24 +427,35 @@ def _split_names(names: Sequence[str] | str | None) -> list[str]:
     return [str(s) for s in names]
 
 
-def _renames(items: list[str], path: Path) -> tuple[list[str], list[str]]:
-    """``["u=uVal", "y"]`` -> channels ``["u", "y"]`` read from the columns ``["uVal", "y"]``.
+def _renames(ins: list[str], outs: list[str], path: Path) -> tuple[list[str], list[str], dict[str, str]]:
+    """The input and output channels and the column each is read from: ``["u=uVal"], ["y"]`` ->
+    ``["u"], ["y"], {"u": "uVal", "y": "y"}``.
 
     ``CHANNEL=COLUMN`` reads a channel from a column (or variable) of another name, so that a file
     whose columns are named otherwise than a model's channels (a benchmark's ``uVal`` beside its
     ``uEst``) can be scored against the model.
     """
-    chans, srcs = [], []
-    for it in items:
-        name, eq, src = (x.strip() for x in it.partition("="))
-        if eq and not (name and src):
-            raise OptionError(f"{path}: channel {it!r} must be NAME or CHANNEL=COLUMN (e.g. u=uVal)")
-        chans.append(name)
-        srcs.append(src if eq else name)
-    dup = sorted({c for c in chans if chans.count(c) > 1})
-    if dup:
-        raise OptionError(f"{path}: channel name(s) {dup} are given twice; each channel needs its own name")
-    return chans, srcs
+
+    def split(items: list[str]) -> tuple[list[str], list[str]]:
+        chans, srcs = [], []
+        for it in items:
+            name, eq, src = (x.strip() for x in it.partition("="))
+            if eq and not (name and src):
+                raise OptionError(f"{path}: channel {it!r} must be NAME or CHANNEL=COLUMN (e.g. u=uVal)")
+            chans.append(name)
+            srcs.append(src if eq else name)
+        dup = sorted({c for c in chans if chans.count(c) > 1})
+        if dup:
+            raise OptionError(f"{path}: channel name(s) {dup} are given twice; each channel needs its own name")
+        return chans, srcs
+
+    (ci, si), (co, so) = split(ins), split(outs)
+    return ci, co, dict(zip(ci + co, si + so, strict=True))
+
+
+def _channel_units(units: Mapping[str, str] | None, src: Mapping[str, str]) -> dict[str, str] | None:
+    """Units given by column, keyed by the channel read from that column."""
+    return {c: units[s] for c, s in src.items() if s in units} if units else None
 
 
 def parse_sample_range(text: str, what: str = "samples") -> slice:
@@ -546,14 +557,15 @@ def read_csv(
         raise DataError(f"{p} does not exist")
     ins, outs = _split_names(inputs), _split_names(outputs)
     _need_channels(ins, outs, p, "--inputs a,b --outputs c,d")
-    (ins, in_src), (outs, out_src) = _renames(ins, p), _renames(outs, p)
+    ins, outs, src = _renames(ins, outs, p)
+    used = set(src.values())
     try:
         text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise FileFormatError(f"{p} is not UTF-8 text") from None
     header, table = parse_csv_table(text, p)
     cols = {h: table[:, j] for j, h in enumerate(header)}
-    for c in in_src + out_src:
+    for c in dict.fromkeys(src.values()):
         where = [j for j, h in enumerate(header) if h == c]
         if len(where) > 1:
             raise DataError(
@@ -570,23 +582,21 @@ def read_csv(
             )
     tname = next((h for h in header if h.lower() in ("t", "time")), None)
     t0 = 0.0
-    if tname is not None and tname not in in_src + out_src:
+    if tname is not None and tname not in used:
         t = cols[tname][_slice(samples, table.shape[0])]
         step = _check_time(t, dt, p)
         dt = step if dt is None else dt
         t0 = float(cols[tname][0])
     tsname = next((h for h in header if h in ("Ts", "dt")), None) if tname is None else None
-    if tsname is not None and tsname not in in_src + out_src:
+    if tsname is not None and tsname not in used:
         # a sample-time column (a benchmark's Ts, often only on its first row), as a .mat's Ts scalar
         vals = cols[tsname][np.isfinite(cols[tsname])]
         if vals.size and vals[0] > 0:
             dt = _stated_dt(float(vals[0]), dt, p, f"{tsname} column")
     if dt is None:
         raise OptionError(f"{p} has no 't' or 'time' column; give the sample time with --dt")
-    src = dict(zip(ins + outs, in_src + out_src, strict=True))
-    units = {c: units[s] for c, s in src.items() if s in units} if units else None
-    return _finish({c: cols[s] for c, s in src.items()}, ins, outs, float(dt), t0, samples, p, units,
-                   {"source_format": "csv", **_renamed_meta(src)})  # fmt: skip
+    return _finish({c: cols[s] for c, s in src.items()}, ins, outs, float(dt), t0, samples, p,
+                   _channel_units(units, src), {"source_format": "csv", **_renamed_meta(src)})  # fmt: skip
 
 
 def _renamed_meta(src: Mapping[str, str]) -> dict[str, Any]:
@@ -661,8 +671,7 @@ def _read_arrays(
 ) -> Experiment:
     ins, outs = _split_names(inputs), _split_names(outputs)
     _need_channels(ins, outs, p, "--inputs NAME --outputs NAME (variable names)")
-    (ins, in_src), (outs, out_src) = _renames(ins, p), _renames(outs, p)
-    src = dict(zip(ins + outs, in_src + out_src, strict=True))
+    ins, outs, src = _renames(ins, outs, p)
     cols = {c: _mat_vector(d, s, p) for c, s in src.items()}
     lengths = {c: v.shape[0] for c, v in cols.items()}
     if len(set(lengths.values())) > 1:
@@ -674,8 +683,8 @@ def _read_arrays(
             raise DataError(f"{p}: the time vector {tname!r} has {np.asarray(d[tname]).size} samples but the channels "
                             f"have {n}; they must be equally long")
     dt, t0 = _dt_from_vars(d, p, dt)
-    units = {c: units[s] for c, s in src.items() if s in units} if units else None
-    return _finish(cols, ins, outs, float(dt), t0, samples, p, units, {"source_format": fmt, **_renamed_meta(src)})
+    return _finish(cols, ins, outs, float(dt), t0, samples, p, _channel_units(units, src),
+                   {"source_format": fmt, **_renamed_meta(src)})  # fmt: skip
 
 
 def read_mat(
