@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 import scipy.optimize
+from filterpy.kalman import update as kf_update
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
@@ -478,12 +479,8 @@ class _FilteredState(_LawState):
         self.zn = np.empty(7)
 
     def _state(self, y: Array) -> None:
-        H, P = self.H, self.P
-        S = H @ P @ H.T + self.R
-        K = np.linalg.solve(S, H @ P).T
-        self.z = self.z + K @ (np.asarray(y, dtype=float) - H @ self.z)
-        IKH = np.eye(7) - K @ H
-        self.P = IKH @ P @ IKH.T + K @ self.R @ K.T
+        # the linear measurement update in Joseph form (filterpy's)
+        self.z, self.P = kf_update(self.z, self.P, np.asarray(y, dtype=float), self.R, self.H)
         z = self.z
         self.x = np.array([z[0] + z[2], z[1], z[2], z[3], z[4], z[5]])  # zr(t_k) = 0 as the origin
         self.vr = float(z[6])
