@@ -9,15 +9,34 @@ step error over every input and output is 14.5 % (1.4 % after a compressor step)
 
 from __future__ import annotations
 
+import control
 import numpy as np
 import pytest
+import scipy.linalg
 
 from plants import get_plant
-from reduction import balanced_reduction, compare, hankel_singular_values
-from reduction._common import weighted
+from reduction import balanced_reduction, compare
 from reduction.plants import reduce_plant
 from sysid.cli import main
 from sysid.errors import DimensionError, OptionError
+
+
+def scaled(sys, us, ys):
+    """``diag(1/ys) G diag(us)`` by hand (not the library's own scaling, which is under test)."""
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    return control.ss(A, B * us[None, :], C / ys[:, None], D * us[None, :] / ys[:, None], sys.dt)
+
+
+def gramian_hsv(sys):
+    """Hankel singular values from scipy's Lyapunov solvers: ``sqrt(eig(P Q))``."""
+    A, B, C = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C))
+    if sys.dt:
+        lyap = scipy.linalg.solve_discrete_lyapunov
+        P, Q = lyap(A, B @ B.T), lyap(A.T, C.T @ C)
+    else:
+        lyap = scipy.linalg.solve_continuous_lyapunov
+        P, Q = lyap(A, -B @ B.T), lyap(A.T, -C.T @ C)
+    return np.sort(np.sqrt(np.abs(np.linalg.eigvals(P @ Q))))[::-1]
 
 
 @pytest.mark.parametrize("discrete", [False, True])
@@ -26,12 +45,13 @@ def test_scaled_balancing_is_balancing_of_the_weighted_model(mk, discrete, metho
     sys = mk.random_stable(3, 7, m=2, p=3, discrete=discrete)
     us, ys = np.array([1e-3, 20.0]), np.array([5.0, 1e4, 0.2])
     red = balanced_reduction(sys, 3, method=method, input_scales=us, output_scales=ys)
-    ref = balanced_reduction(weighted(sys, us, ys), 3, method=method)
-    # the Hankel singular values and the bound are the weighted model's
-    np.testing.assert_allclose(red.hsv, hankel_singular_values(weighted(sys, us, ys)), rtol=1e-10)
-    assert red.error_bound == pytest.approx(ref.error_bound, rel=1e-12)
+    ref = balanced_reduction(scaled(sys, us, ys), 3, method=method)
+    # the Hankel singular values and the bound are the weighted model's (gramians by scipy)
+    hsv = gramian_hsv(scaled(sys, us, ys))
+    np.testing.assert_allclose(red.hsv, hsv, rtol=1e-7)
+    assert red.error_bound == pytest.approx(2.0 * hsv[3:].sum(), rel=1e-7)
     # the reduced model is the weighted one's, back in the physical units
-    back = weighted(ref.sys, 1 / us, 1 / ys)
+    back = scaled(ref.sys, 1 / us, 1 / ys)
     for a, b in zip((red.sys.A, red.sys.B, red.sys.C, red.sys.D), (back.A, back.B, back.C, back.D), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-14 * np.max(np.abs(b)))
     assert red.sys.dt == sys.dt and list(red.sys.output_labels) == list(sys.output_labels)
@@ -64,7 +84,7 @@ def test_compare_in_scales_is_the_comparison_of_the_weighted_models(mk):
     red = balanced_reduction(sys, 3)
     us, ys = np.array([0.1, 3.0]), np.array([2e3, 0.5])
     c = compare(sys, red.sys, input_scales=us, output_scales=ys)
-    ref = compare(weighted(sys, us, ys), weighted(red.sys, us, ys))
+    ref = compare(scaled(sys, us, ys), scaled(red.sys, us, ys))
     plain = compare(sys, red.sys)
     assert c.hinf_error == pytest.approx(ref.hinf_error, rel=1e-9) and c.bandwidth == pytest.approx(ref.bandwidth)
     np.testing.assert_allclose(c.rel_error, ref.rel_error, rtol=1e-9)
