@@ -25,7 +25,7 @@ import pytest
 import scipy.optimize
 
 from sysid.curves import AsymmetricStribeck, Stribeck, fit_friction, fit_leakage
-from sysid.curves.nls import _irls_weights, _jac_asym, _jac_stribeck
+from sysid.curves.nls import _irls_weights, _jac_asym, _jac_stribeck, _psi_prime
 from sysid.errors import IdentificationError
 
 
@@ -95,6 +95,20 @@ def test_irls_weights_are_the_derivative_of_scipys_loss(loss):
     want = (_rho_scipy_docs(loss, z + h) - _rho_scipy_docs(loss, z - h)) / (2 * h)
     # measured agreement 1e-10..3e-8 (arctan); a weight 1/z for huber or 1/sqrt(1+z) for cauchy is off by 1.3x-20x
     np.testing.assert_allclose(_irls_weights(r, loss, f_scale), want, rtol=1e-6)
+
+
+@pytest.mark.parametrize("loss", ["soft_l1", "huber", "cauchy", "arctan"])
+def test_psi_prime_is_the_derivative_of_the_influence_function(loss):
+    """The sandwich's bread ``psi'(r)``: central differences of the influence ``psi(r) = w(r) r``, with
+    the IRLS weights ``w`` checked against scipy's loss above, at residuals from 0.05 to 20 scales,
+    away from huber's kink."""
+    f_scale = 0.7
+    r = f_scale * np.array([-20.0, -4.0, -1.7, -0.6, -0.05, 0.3, 0.8, 1.3, 3.0, 9.0])
+    h = 1e-6 * f_scale
+    want = ((r + h) * _irls_weights(r + h, loss, f_scale) - (r - h) * _irls_weights(r - h, loss, f_scale)) / (2 * h)
+    # the IRLS weight psi/r in place of psi' (the defect this guards) differs by 3 % to 400x beyond 0.3 scales
+    # (huber: w = f/|r| against psi' = 0 beyond its scale)
+    np.testing.assert_allclose(_psi_prime(r, loss, f_scale), want, rtol=1e-7, atol=1e-9)
 
 
 # --------------------------------------------------------------------------------------------------
