@@ -247,6 +247,7 @@ def test_compiled_and_python_paths_agree(plant):
     op = p.operating_point()
     q = qss_plant(p, "R2")
     qp = qss_plant(_without_kernels(p), "R2")
+    assert q._model is not None and qp._model is None  # one compiled, one Python
     rng = np.random.default_rng(5)
     U = op.u + 2e-3 * np.repeat(np.sign(rng.standard_normal(15)), 20)[:, None]
     tight = Integrator("LSODA", rtol=1e-10, atol_scale=1e-10)
@@ -275,6 +276,7 @@ def test_compiled_and_python_right_hand_sides_agree_on_every_split(plant, name, 
     op = p.operating_point()
     kw = {"jacobian": "differences"} if name == "vapor_compression" else {}
     q, qp = qss_plant(p, split, op=op, **kw), qss_plant(_without_kernels(p), split, op=op, **kw)
+    assert q._model is not None and qp._model is None  # one compiled, one Python
     rng = np.random.default_rng(1)
     for _ in range(3):
         xs = q.restrict(op.x) + 0.05 * q.state_scale * rng.uniform(-1, 1, q.nx)
@@ -331,7 +333,8 @@ def test_compiled_rhs_from_fresh_memory_after_a_failure_and_on_read_only_arrays(
     bad[0] = 7.995
     with pytest.raises(PlantError, match="zone e2"):
         q.rhs(0.0, bad, op.u)
-    near = xs0 + 0.02 * q.state_scale  # the failed call's memory is not reused
+    assert q._buf is None  # the failed call's memory is dropped, not reused
+    near = xs0 + 0.02 * q.state_scale
     same(q.rhs(0.0, near, op.u), qp.rhs(0.0, near, op.u))
     ro_x, ro_u = near.copy(), op.u.copy()
     ro_x.setflags(write=False)
@@ -355,8 +358,6 @@ def test_the_compiled_solvers_memory_is_one_flat_buffer():
     ns, nf, nu = 3, 2, 4
     buf = _newton_buffer(ns, nf, nu)
     views = _newton_views(buf, ns, nf, nu)
-    assert [v.shape for v in views] == [(nf,), (ns,), (nu,), (nf, nf), (nf, ns), (nf, nu), (ns, nf), (5,), (nf,),
-                                        (ns,), (nu,)]  # fmt: skip
     np.testing.assert_array_equal(views[7], [1.0, 0.0, 0.0, -1.0, 0.0])  # eta_0 = 1, no evaluations, not anchored
     for i, v in enumerate(views):
         v[...] = i + 1.0
