@@ -86,8 +86,8 @@ def test_skyhook_mpc(files, tmp_path, capsys):
     # 15 Hz; the identified car predicts the plant's deflection (closed-loop fit 99.8 %). With the
     # rig's sensors (no --ideal-sensors): 10 % to 12.5 Hz, 21 % at most to 15 Hz
     assert code == 0 and out["validated"] and out["stable"]
-    assert t["max_error_15Hz"] <= 0.10 and t["band_10pct"] == pytest.approx(20.0)
-    assert out["closed_loop_fit"]["d"] >= 90.0
+    assert t["max_error_15Hz"] <= 0.02 and t["band_10pct"] == pytest.approx(20.0)  # the acceptance: 0.10
+    assert out["closed_loop_fit"]["d"] >= 98.0
     report = json.loads(open(tmp_path / "r.json").read())
     assert report["controller"]["kind"] == "skyhook-mpc" and set(report["controller"]["fit"]["params"]) >= {"gamma"}
     assert report["controller"]["estimator"] == "ekf" and set(report["controller"]["sensors"]) == {"d", "a_s", "a_u",

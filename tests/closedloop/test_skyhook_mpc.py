@@ -89,7 +89,7 @@ def test_with_the_rigs_noisy_sensors(car, fitted, road):
     assert not alg.completed or sk.transmissibility(alg, road, car).max_error(15.0) > 1.0
 
 
-def test_bad_input(car, fitted):
+def test_bad_input(car):
     recs = sk.skyhook_records(car, seed=0)
     with pytest.raises(OptionError, match="only as their product"):
         fit_car(car, recs, car.params, names=("gamma", "Kxi"))
@@ -100,11 +100,11 @@ def test_bad_input(car, fitted):
     with pytest.raises(OptionError, match="params must be QuarterCarParams"):
         PredictiveSkyhookLaw({"ms": 290.0}, 1e-3)  # type: ignore[arg-type]
     with pytest.raises(OptionError, match="substeps"):
-        PredictiveSkyhookLaw(fitted.params, 1e-3, substeps=0)
+        PredictiveSkyhookLaw(car.params, 1e-3, substeps=0)
     with pytest.raises(OptionError, match="unknown estimator"):
-        PredictiveSkyhookLaw(fitted.params, 1e-3, estimator="ukf")
+        PredictiveSkyhookLaw(car.params, 1e-3, estimator="ukf")
     with pytest.raises(OptionError, match="the law measures"):
-        PredictiveSkyhookLaw(fitted.params, 1e-3, sensors={"v": car.rig_defaults.sensors["d"]})
+        PredictiveSkyhookLaw(car.params, 1e-3, sensors={"v": car.rig_defaults.sensors["d"]})
 
 
 def test_the_law_needs_the_flow_gain_to_a_few_tenths_of_a_per_cent(car, road):

@@ -36,11 +36,6 @@ def test_cli_table_names_existing_commands():
     assert {"run", "identify", "reduce", "estimate", "validate", "view"} <= named
 
 
-def test_every_linked_screenshot_exists():
-    links = re.findall(r"\((docs/screenshots/[^)]+\.png)\)", README.read_text())
-    assert links and all((README.parent / link).is_file() for link in links), links
-
-
 def test_every_local_link_and_named_path_exists():
     """Markdown links into the repository, and the repository paths the README names in backticks."""
     text = README.read_text()
