@@ -294,7 +294,7 @@ class NonlinearModel:
 # ---------------------------------------------------------------------------------------------
 # compiled one-sample map, Jacobians and the EKF loop
 # ---------------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(void(_STEP, float64, int64, _V, _V, _V, _V, _M), cache=True)
 def _rk4(g, dt, nsub, x, u, p, out, w):  # pragma: no cover - compiled
     """``out`` = ``nsub`` classical RK4 steps of ``dx/dt = g(x, u)`` over ``dt`` from ``x``.
 
@@ -324,7 +324,7 @@ def _rk4(g, dt, nsub, x, u, p, out, w):  # pragma: no cover - compiled
             out[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(void(_STEP, _JAC, boolean, boolean, float64, int64, _V, _V, _V, _V, _M, _M, _T), cache=True)
 def _map(g, gj, want_jac, continuous, dt, nsub, x, u, p, out, J, wv, wm):  # pragma: no cover - compiled
     """``out = G(x, u)`` and, with ``want_jac``, ``J = dG/dx`` (exact, through ``gj``).
 
@@ -379,7 +379,7 @@ def _map(g, gj, want_jac, continuous, dt, nsub, x, u, p, out, J, wv, wm):  # pra
     J[:, :] = Phi
 
 
-@njit(cache=True)
+@njit(void(_STEP, _JAC, boolean, float64, int64, _V, _V, _V, _V, int64, float64, _V, _V, _M, _M, _T), cache=True)
 def _central(g, gj, continuous, dt, nsub, xa, ua, p, v, j, scale_j, op, om, J, wv, wm):  # pragma: no cover
     """Column ``j`` of ``J`` by a central difference of ``G(xa, ua)`` in ``v[j]``, where ``v`` is
     ``xa`` or ``ua`` itself (perturbed in place and restored); step ``FD_REL max(|v_j|, scale_j)``
@@ -397,7 +397,7 @@ def _central(g, gj, continuous, dt, nsub, xa, ua, p, v, j, scale_j, op, om, J, w
         J[i, j] = (op[i] - om[i]) / (hi - lo)
 
 
-@njit(cache=True)
+@njit(void(_STEP, _JAC, boolean, float64, int64, _V, _V, _V, _V, _V, _M, _M, _T, _V, _V, _V), cache=True)
 def _map_fd(g, gj, continuous, dt, nsub, x, u, p, scale, out, J, wv, wm, xq, op, om):  # pragma: no cover
     """``out = G(x, u)`` and ``J = dG/dx`` by central differences (module docstring); ``gj`` is not
     called (it is passed, not named, so that the compiled code can be cached)."""
