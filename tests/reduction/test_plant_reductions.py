@@ -228,12 +228,24 @@ def test_vcc_why_the_walls_only_split_fails(vcc):
     assert float(y[-1]) == pytest.approx(1.83, abs=0.05)  # the DC gain, the same in every SP model
     # keeping Le1 (SP6) removes the jump: the superheat starts within 0.25 K of the full model
     assert abs(float(np.asarray(reds["SP6"].sys.D)[k, j]) * dN) < 0.25
-    # PLANTS.md's NRMSE table (over the 4 inputs x 5 outputs): walls-only max 3.71 / 0.70 (fit / pp),
-    # SP6 max 0.37 / 0.12; an independent implementation with 2-10x coarser property fits: 10 %
-    for s, fit_max, pp_max in (("SP5-walls", 3.71, 0.70), ("SP6", 0.37, 0.12)):
-        c = cmps[s]
-        assert float(np.nanmax(c.step_nrmse_fit)) == pytest.approx(fit_max, rel=0.1)
-        assert float(np.nanmax(c.step_nrmse_pp)) == pytest.approx(pp_max, rel=0.1)
+
+
+def test_vcc_step_nrmse_is_plants_md_table(vcc):
+    """PLANTS.md's step table (5 % steps on each of the 4 inputs, 5 outputs, 300 s), median and max of
+    NRMSE_fit, then of NRMSE_pp, within 10 % (an independent implementation with 2-10x coarser
+    property fits). Measured: walls-only 0.406 / 3.85, 0.053 / 0.736; SP6 0.098 / 0.364, 0.016 /
+    0.118; SP5* 0.154 / 0.367, 0.025 / 0.110. So the model here is PLANTS.md's, and SP5*'s miss of the
+    paper's max-error bounds (test_vcc_step_errors_against_the_papers_bounds) is that model's own."""
+    cmps = vcc[3]
+    table = {
+        "SP5-walls": (0.42, 3.71, 0.053, 0.70),
+        "SP6": (0.10, 0.37, 0.016, 0.12),
+        "SP5*": (0.16, 0.37, 0.024, 0.11),
+    }
+    for s, (fit_med, fit_max, pp_med, pp_max) in table.items():
+        fit, pp = np.asarray(cmps[s].step_nrmse_fit), np.asarray(cmps[s].step_nrmse_pp)
+        got = (np.nanmedian(fit), np.nanmax(fit), np.nanmedian(pp), np.nanmax(pp))
+        assert got == pytest.approx((fit_med, fit_max, pp_med, pp_max), rel=0.1), s
 
 
 def test_vcc_nonlinear_qss_steps_and_prbs(vcc):
