@@ -97,16 +97,37 @@ def statespace(
     B = B.reshape(nx, nu)
     C = np.asarray(C, dtype=float).reshape(ny, nx)
     kw: dict[str, Any] = {}
-    if input_names is not None:
-        kw["inputs"] = list(input_names)
-    if output_names is not None:
-        kw["outputs"] = list(output_names)
-    if state_names is not None and nx:
-        kw["states"] = list(state_names)
+    for key, kind, names, n in (
+        ("inputs", "input", input_names, nu),
+        ("outputs", "output", output_names, ny),
+        ("states", "state", state_names, nx),
+    ):
+        if names is not None and (n or key != "states"):
+            kw[key] = _signal_names(kind, names, n)
     # an explicit name: python-control's automatic 'sys[k]' counts systems made so far, which
     # would make model files depend on what else the process did
     kw["name"] = name if name is not None else "model"
     return control.ss(A, B, C, D, dt, **kw)
+
+
+def _signal_names(kind: str, names: Sequence[str], n: int) -> list[str]:
+    """``names`` as a list of ``n`` distinct non-empty strings, else :class:`DataError`.
+
+    python-control would merge repeated names into one signal (an 8-state model with eight states
+    named ``a`` has one state ``a`` to every name-based lookup), so they are refused here.
+    """
+    if isinstance(names, str) or not isinstance(names, Sequence):
+        raise DataError(f"{kind} names must be a list of strings, got {names!r}")
+    out = list(names)
+    if len(out) != n:
+        raise DataError(f"{len(out)} {kind} names for {n} {kind}s; give one name per {kind}")
+    bad = [x for x in out if not isinstance(x, str) or not x.strip()]
+    if bad:
+        raise DataError(f"{kind} names must be non-empty strings, got {bad[0]!r}; name every {kind}")
+    dup = sorted({x for x in out if out.count(x) > 1})
+    if dup:
+        raise DataError(f"{kind} name(s) {dup} appear more than once; give each {kind} its own name")
+    return out
 
 
 def _reachable_basis(A: NDArray[np.float64], B: NDArray[np.float64], rtol: float) -> NDArray[np.float64]:

@@ -125,6 +125,31 @@ def test_model_file_errors(tmp_path):
         load_model(tmp_path / "shape.json")
 
 
+@pytest.mark.parametrize(
+    "field, names, match",
+    [
+        ("input_names", ["u", "u"], r"input name\(s\) \['u'\] appear more than once"),
+        ("output_names", ["y", ""], "output names must be non-empty strings"),
+        ("state_names", ["a", "a"], r"state name\(s\) \['a'\] appear more than once"),
+        ("state_names", ["a"], "1 state names for 2 states"),
+        ("state_names", ["a", 3], "state names must be non-empty strings, got 3"),
+    ],
+)
+def test_model_file_with_repeated_or_empty_names_is_refused(tmp_path, field, names, match):
+    """python-control merges repeated names into one signal: an 8-state model whose states are all
+    called ``a`` reduced to "1 -> 3 states" before this check."""
+    d = {"format": "sysid-model/1", "dt": 0.1, "A": [[0.5, 0.0], [0.0, 0.2]], "B": [[1, 0], [0, 1]],
+         "C": [[1, 0], [0, 1]], "D": [[0, 0], [0, 0]], "input_names": ["u", "w"], "output_names": ["y", "z"],
+         "state_names": ["a", "b"]}  # fmt: skip
+    d[field] = names
+    (tmp_path / "m.json").write_text(json.dumps(d))
+    with pytest.raises(FileFormatError, match=match):
+        load_model(tmp_path / "m.json")
+    with pytest.raises(DataError, match=match):
+        statespace(d["A"], d["B"], d["C"], d["D"], 0.1, input_names=d["input_names"],
+                   output_names=d["output_names"], state_names=d["state_names"])  # fmt: skip
+
+
 def test_plain_csv_reader(tmp_path):
     p = tmp_path / "plain.csv"
     t = np.arange(20) * 0.5

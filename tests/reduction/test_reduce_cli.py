@@ -49,6 +49,9 @@ def files(tmp_path, mk):
         state_names=["p", "v", "i"],
     )
     save_model(integ, tmp_path / "integ.json")
+    d = json.loads((tmp_path / "servo.json").read_text())
+    d["state_names"] = ["x"] * len(d["A"])  # python-control would merge them into one state
+    (tmp_path / "dup.json").write_text(json.dumps(d))
     (tmp_path / "exists.json").write_text("{}")
     return tmp_path
 
@@ -195,6 +198,7 @@ CASES = [
         "bt and bt-dc",
     ),
     ("missing file", ["{d}/nope.json", "--method", "bt", "--order", "2"], "does not exist"),
+    ("repeated names", ["{d}/dup.json", "--method", "bt", "--order", "2"], r"\['x'\] appear more than once"),
     (
         "both order and fast",
         ["{d}/servo.json", "--method", "spa", "--order", "2", "--fast", "xf"],
