@@ -667,8 +667,14 @@ def suggest_fast(sys: control.StateSpace, n_fast: int | None = None) -> FastSugg
     elif isinstance(n_fast, bool) or not isinstance(n_fast, int | np.integer) or not (1 <= n_fast < n):
         raise OptionError(f"n_fast={n_fast!r} must be an integer in 1..{n - 1}")
     elif splits_pair(n - int(n_fast)):
+        # the nearest kept-state counts that keep every pair together (the CLI's --order is the kept count)
+        keep = [n - k for k in (int(n_fast) - 1, int(n_fast) + 1) if 1 <= k < n and not splits_pair(n - k)]
+        fix = f"keep {' or '.join(map(str, keep))} states instead" if keep else (
+            "no order next to it keeps the pair together; use balanced truncation (method 'bt')"
+        )
         raise OptionError(
-            f"n_fast={n_fast} splits the complex pair {poles[n - n_fast]:.6g}; use {n_fast - 1} or {n_fast + 1}"
+            f"keeping {n - n_fast} of {n} states (n_fast={n_fast}) splits the complex pair "
+            f"{poles[n - n_fast]:.6g}; {fix}"
         )
     n_fast = int(n_fast)
     split = n - n_fast

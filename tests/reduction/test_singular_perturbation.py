@@ -250,8 +250,12 @@ def test_suggest_fast_finds_the_flapper_then_the_spool(mk):
     assert s2.fast == ("xv", "xf")
     assert s2.gap == pytest.approx(150 / 5.0, rel=1e-6)
     assert s2.fast_share[3] > 0.99 and s2.fast_share[0] < 0.01
-    with pytest.raises(OptionError, match="splits the complex pair"):
+    # said in kept states (the CLI's --order), with only the neighbours that keep the pair together
+    with pytest.raises(OptionError, match=r"keeping 1 of 4 states \(n_fast=3\) splits the complex pair .*; keep 2 st"):
         suggest_fast(sys, 3)
+    pair = statespace([[-1.0, 5.0], [-5.0, -1.0]], [[1.0], [0.0]], [[1.0, 0.0]], [[0.0]], 0)
+    with pytest.raises(OptionError, match="no order next to it keeps the pair together"):
+        suggest_fast(pair, 1)
 
 
 def test_an_integrator_is_never_suggested_as_fast():
