@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import control
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from plants.pi_groups import nondimensionalize
 from sysid._frozen import frozen_statespace, lock_fields, readonly
@@ -24,6 +24,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "Reduction",
     "STABILITY_TOL",
+    "EIGENVALUE_ROUNDING",
     "check_statespace",
     "check_names",
     "is_discrete",
@@ -36,10 +37,15 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
-#: a pole counts as stable when Re(p) < -STABILITY_TOL * max(1, spectral radius) (continuous) or
-#: |p| < 1 - STABILITY_TOL (discrete). Computed eigenvalues carry errors of order eps * ||A||
-#: (balanced); 1e-9 stays far above that and far below any physical damping of interest.
+#: a pole counts as stable when |p| < 1 - STABILITY_TOL (discrete) or, in continuous time, when
+#: Re(p) < -max(STABILITY_TOL max(1, |Im p|), EIGENVALUE_ROUNDING rho): MATLAB's stabsep boundary
+#: (Offset = STABILITY_TOL, pole by pole), not closer to the axis than the rounding error of a
+#: computed eigenvalue, about eps ||A|| for a balanced A (rho, the spectral radius, stands in for
+#: ||A||). An integrator of a model with rho = 1e7 computes as +/- 3e-10; the floor is 2e-6 there,
+#: while a -0.005 1/s mode beside it stays stable (a bound relative to rho alone put it at -0.01).
 STABILITY_TOL = 1e-9
+#: the floor's multiple of eps rho (1000 eps: eigenvalue errors up to 1000 times the ideal one)
+EIGENVALUE_ROUNDING = 1e3 * float(np.finfo(float).eps)
 
 
 def check_statespace(sys: Any, what: str = "sys") -> control.StateSpace:
@@ -90,13 +96,17 @@ def mode_rates(poles: NDArray[np.complex128], dt: float) -> Array:
     return out
 
 
-def stable_mask(poles: NDArray[np.complex128], discrete: bool) -> NDArray[np.bool_]:
-    """Which poles are asymptotically stable, with the margin :data:`STABILITY_TOL`."""
-    p = np.asarray(poles, dtype=complex)
+def stable_mask(poles: ArrayLike, discrete: bool, rho: float | None = None) -> NDArray[np.bool_]:
+    """Which poles are asymptotically stable, with the margin :data:`STABILITY_TOL` (its comment).
+
+    ``rho``: the model's spectral radius, for poles given one at a time (default: theirs).
+    """
+    p = np.atleast_1d(np.asarray(poles, dtype=complex))
     if discrete:
         return np.abs(p) < 1.0 - STABILITY_TOL
-    rho = float(np.max(np.abs(p))) if p.size else 0.0
-    return p.real < -STABILITY_TOL * max(1.0, rho)
+    if rho is None:
+        rho = float(np.max(np.abs(p))) if p.size else 0.0
+    return p.real < -np.maximum(STABILITY_TOL * np.maximum(1.0, np.abs(p.imag)), EIGENVALUE_ROUNDING * rho)
 
 
 def check_names(names: Any, what: str, universe: Sequence[str]) -> tuple[str, ...]:

@@ -59,7 +59,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from plants.pi_groups import channel_scales
 from reduction._common import (
-    STABILITY_TOL,
     Reduction,
     check_statespace,
     is_discrete,
@@ -248,10 +247,14 @@ def _require_stable(A: Array, discrete: bool, what: str) -> None:
     if np.any(bad):
         worst = p[bad][np.argmax(np.abs(p[bad]) if discrete else p[bad].real)]
         where = f"|z| = {abs(worst):.6g}" if discrete else f"Re = {worst.real:.6g}"
+        fix = (
+            "pass the stable part of stable_unstable_split(sys)"
+            if what == "gramian_factors"
+            else "pass unstable='keep' (CLI: --keep-unstable) to reduce the stable part and keep those modes"
+        )
         raise OptionError(
             f"{what}: the model has {int(bad.sum())} unstable or marginally stable pole(s) "
-            f"(worst {worst:.6g}, {where}); pass unstable='keep' (CLI: --keep-unstable) to reduce "
-            "the stable part and keep those modes"
+            f"(worst {worst:.6g}, {where}); {fix}"
         )
 
 
@@ -331,25 +334,19 @@ def stable_unstable_split(sys: control.StateSpace) -> AdditiveSplit:
     An ordered real Schur form puts the stable poles first, ``A = Z [T11 T12; 0 T22] Z^T``, and the
     Sylvester equation ``T11 X - X T22 + T12 = 0`` block-diagonalises it:
     ``[I -X; 0 I] T [I X; 0 I] = diag(T11, T22)`` ([7]_ sec. 11.6; Hsu & Hou, Electron. Lett. 27,
-    1991). A pole counts as stable when ``Re p < -1e-9 max(1, rho(A))`` (continuous) or
+    1991). A pole counts as stable when ``Re p < -max(1e-9 max(1, |Im p|), 1000 eps rho(A))``
+    (continuous: MATLAB's stabsep boundary, not closer to the axis than eigenvalue rounding) or
     ``|p| < 1 - 1e-9`` (discrete), so integrators and poles on the unit circle go to the
-    unstable part.
+    unstable part (:func:`reduction._common.stable_mask`).
     """
     sys = check_statespace(sys)
     discrete = is_discrete(sys)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
     n = A.shape[0]
     rho = float(np.max(np.abs(np.linalg.eigvals(A))))
-    if discrete:
 
-        def select(re: float, im: float) -> bool:
-            return bool(np.hypot(re, im) < 1.0 - STABILITY_TOL)
-
-    else:
-        thr = -STABILITY_TOL * max(1.0, rho)
-
-        def select(re: float, im: float) -> bool:
-            return bool(re < thr)
+    def select(re: float, im: float) -> bool:
+        return bool(stable_mask(complex(re, im), discrete, rho)[0])
 
     # balance first (a diagonal similarity, exact): LAPACK's ordered Schur form (dgees) does not,
     # and on a physical model (Pa beside rad/s) the unbalanced form put the load emulator's

@@ -322,6 +322,28 @@ def test_unstable_model_is_refused_without_the_split(mk):
         hankel_singular_values(_unstable_model(mk))
 
 
+def test_stability_is_decided_pole_by_pole_not_against_the_fastest_mode():
+    """MATLAB's stabsep boundary, Re p < -1e-9 max(1, |Im p|), floored at the rounding of computed
+    eigenvalues (1000 eps rho). A -0.005 1/s mode beside a -1e7 1/s one is stable (a bound of 1e-9
+    rho put it on the unstable side), and its Hankel singular values are scipy's; an integrator
+    hidden by a rotation of the same model, computed as -3e-10, stays unstable."""
+    A = np.diag([-5e-3, -1.0, -50.0, -1e7])
+    B, C = np.ones((4, 1)), np.ones((1, 4))
+    P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    Q = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
+    ref = np.sort(np.sqrt(np.abs(np.linalg.eigvals(P @ Q))))[::-1]
+    hsv = hankel_singular_values(statespace(A, B, C, [[0.0]], 0))
+    np.testing.assert_allclose(hsv, ref, rtol=1e-8)
+    assert balanced_reduction(statespace(A, B, C, [[0.0]], 0), 1).sys.nstates == 1
+    R = np.linalg.qr(np.random.default_rng(4).standard_normal((4, 4)))[0]
+    hidden = statespace(R @ np.diag([0.0, -1.0, -50.0, -1e7]) @ R.T, R @ B, C @ R.T, [[0.0]], 0)
+    assert abs(np.linalg.eigvals(np.asarray(hidden.A)).real.max()) > 1e-10  # not an exact zero
+    with pytest.raises(OptionError, match="1 unstable or marginally stable pole"):
+        hankel_singular_values(hidden)
+    with pytest.raises(OptionError, match="pass the stable part of stable_unstable_split"):
+        gramian_factors(hidden)
+
+
 @pytest.mark.parametrize("method", ["truncate", "residualize"])
 def test_unstable_modes_kept_and_stable_part_reduced(mk, method):
     sys = _unstable_model(mk)
