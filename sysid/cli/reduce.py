@@ -1,7 +1,7 @@
 """``sysid reduce SOURCE``: reduce a linear model or a plant and compare it with the full one.
 
-SOURCE is a model file (``sysid-model/1`` JSON, e.g. written by ``sysid fit``) or a plant name
-(``sysid plants``), linearised at its operating point. Methods:
+SOURCE is a model file (``sysid-model/1`` JSON, written by ``sysid identify`` or by ``sysid reduce``
+itself) or a plant name (``sysid plants``), linearised at its operating point. Methods:
 
 - ``spa``: singular perturbation on physical states: ``--fast`` names the fast states (or
   coordinates defined with ``--coord NAME=EXPR``), ``--split NAME`` takes one of the plant's
@@ -41,11 +41,12 @@ METHODS = ("spa", "bt", "bt-dc", "qss")
 MANIFOLDS = get_args(Manifold)
 
 EXAMPLE = """examples:
-  sysid reduce servo.json --method spa --fast xf,vf -o servo_r4.json
-  sysid reduce servo.json --method spa --fast xf,vf,eta,pL --coord "eta=v-8.99*xv" -o servo_r2.json
-  sysid reduce servo.json --method spa --order 4 -o servo_r4.json   (fast states by participation)
-  sysid reduce vcc.json --method bt-dc --order 5 --t-final 600 --json -o vcc_bt5.json
-  sysid reduce servo_cylinder --method spa --split R2 -o servo_r2.json      (a plant, linearised)
+  sysid reduce servo_cylinder --method spa --fast xf,vf -o servo_r4.json    (a plant, linearised)
+  sysid reduce servo_cylinder --method spa --fast xf,vf,eta,pL --coord "eta=v-8.99*xv" -o servo_r2.json
+  sysid reduce servo_cylinder --method spa --split R2 -o servo_r2.json
+  sysid reduce servo.json --method spa --order 4 -o servo_r4.json   (a model file; fast states by participation)
+  sysid reduce vcc.json --method bt-dc --order 5 --output-scales 1,1e4,2e4,0.3,0.3 -o vcc_bt5.json
+  sysid reduce vcc.json --method bt --order 5 --t-final 600 --json -o vcc_bt5.json
   sysid reduce vapor_compression --method spa --split SP6 --dt 1 -o vcc_sp6.json   (discrete time)
   sysid reduce vapor_compression --method spa --split SP6 --manifold invariant -o vcc_sp6i.json
   sysid reduce swashplate_pump --method qss --split pressure --duration 2 -o pump_qss.json
@@ -81,8 +82,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--slow", metavar="A,B", help="spa: the kept states, when --coord makes the default ambiguous")
     p.add_argument(
-        "--max-cond", type=float, default=1e10, help="spa on a model file: largest accepted cond(A22) (default 1e10)"
+        "--max-cond", type=float, help="spa on a model file: largest accepted cond(A22) (default 1e10)"
     )
+    p.add_argument(
+        "--input-scales",
+        metavar="A,B",
+        help="bt, bt-dc on a model file: a typical size of each input, in its units, to balance in (default: "
+        "the units themselves, as MATLAB's balred; a plant balances in its typical scales)",
+    )
+    p.add_argument("--output-scales", metavar="A,B", help="bt, bt-dc on a model file: a typical size of each output")
     p.add_argument(
         "--manifold",
         choices=MANIFOLDS,
@@ -135,6 +143,30 @@ def parse_coord(text: str) -> tuple[str, dict[str, float]]:
     return name, combo
 
 
+def _coords(texts: list[str]) -> dict[str, dict[str, float]] | None:
+    """The ``--coord`` definitions by name; a name defined twice is refused."""
+    out: dict[str, dict[str, float]] = {}
+    for text in texts:
+        name, combo = parse_coord(text)
+        if name in out:
+            raise OptionError(f"--coord defines {name!r} twice; define each coordinate once")
+        out[name] = combo
+    return out or None
+
+
+def _scales(text: str | None, option: str, n: int) -> list[float] | None:
+    """``--input-scales``/``--output-scales``: ``n`` positive numbers, comma-separated."""
+    if text is None:
+        return None
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise OptionError(f"{option} {text!r} must be comma-separated numbers, e.g. 1e5,2.5") from None
+    if len(vals) != n or not all(math.isfinite(v) and v > 0 for v in vals):
+        raise OptionError(f"{option} {text!r} must be {n} positive numbers, one per channel, in its units")
+    return vals
+
+
 def _names(text: str, option: str) -> list[str]:
     out = [s.strip() for s in text.split(",") if s.strip()]
     if not out:
@@ -151,6 +183,12 @@ def _load_source(text: str) -> IdentifiedModel | Any:
 
         return get_plant(text)
     path = Path(text)
+    if path.is_dir():
+        raise OptionError(f"SOURCE {text!r} is a folder; give a model file (MODEL.json) or a plant name")
+    if path.suffix.lower() in (".csv", ".npz", ".mat", ".dat"):
+        raise OptionError(
+            f"SOURCE {text!r} is a data file; identify a model from it first (sysid identify {text} ... -o MODEL.json)"
+        )
     if path.suffix.lower() == ".json" or path.exists():
         return load_model(path)
     raise OptionError(
@@ -170,13 +208,22 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
         raise OptionError(f"{what} needs a plant as SOURCE (sysid plants lists them), not a model file")
     spa_only = [
         o
-        for o, v in (("--coord", args.coord), ("--slow", args.slow), ("--manifold", args.manifold != "quasi-steady"))
+        for o, v in (
+            ("--coord", args.coord),
+            ("--slow", args.slow),
+            ("--manifold", args.manifold != "quasi-steady"),
+            ("--max-cond", args.max_cond is not None),
+        )
         if v
     ]
+    bt_only = [o for o, v in (("--input-scales", args.input_scales), ("--output-scales", args.output_scales)) if v]
     if args.keep_unstable and args.method == "spa":
         raise OptionError("--keep-unstable only applies to bt and bt-dc")
     if args.method == "spa":
-        coords = dict(parse_coord(c) for c in args.coord) if args.coord else None
+        if bt_only:
+            verb = "applies" if len(bt_only) == 1 else "apply"
+            raise OptionError(f"{', '.join(bt_only)} only {verb} to bt and bt-dc; spa needs no channel scales")
+        coords = _coords(args.coord)
         if args.fast is not None:
             fast = _names(args.fast, "--fast")
         else:
@@ -189,7 +236,8 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
             fast = list(sug.fast)
             extra["suggested_fast"] = {"fast": list(sug.fast), "gap": sug.gap}
         slow = _names(args.slow, "--slow") if args.slow else None
-        red = residualize(sys, fast, coordinates=coords, slow=slow, max_cond=args.max_cond, manifold=args.manifold)
+        max_cond = 1e10 if args.max_cond is None else args.max_cond
+        red = residualize(sys, fast, coordinates=coords, slow=slow, max_cond=max_cond, manifold=args.manifold)
     else:
         if spa_only or args.fast is not None:
             given = spa_only + (["--fast"] if args.fast is not None else [])
@@ -200,6 +248,8 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
             args.order,
             method="truncate" if args.method == "bt" else "residualize",
             unstable="keep" if args.keep_unstable else "error",
+            input_scales=_scales(args.input_scales, "--input-scales", int(sys.ninputs)),
+            output_scales=_scales(args.output_scales, "--output-scales", int(sys.noutputs)),
         )
     return red, extra
 
@@ -217,7 +267,11 @@ def _reduce_plant(args: argparse.Namespace, plant: Any) -> tuple[Any, dict[str, 
         raise OptionError(f"--dt {args.dt} must be a positive sample time in seconds")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise OptionError(f"--duration {args.duration} must be a positive number of seconds")
-    coords = dict(parse_coord(c) for c in args.coord) if args.coord else None
+    for o, v in (("--max-cond", args.max_cond), ("--input-scales", args.input_scales),
+                 ("--output-scales", args.output_scales)):  # fmt: skip
+        if v is not None:
+            raise OptionError(f"{o} is for model files; a plant is balanced in its typical scales")
+    coords = _coords(args.coord)
     if args.method in ("bt", "bt-dc"):
         if args.manifold != "quasi-steady":
             raise OptionError(f"--manifold only applies to spa; {args.method} takes --order R")
@@ -414,7 +468,12 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
         else f"{cmp.bandwidth:.4g} rad/s ({cmp.bandwidth / (2 * np.pi):.4g} Hz)"
     )
     if _is_scaled(cmp):
-        print("frequency domain with inputs and outputs in the plant's typical scales (sysid plants NAME lists them):")
+        where = (
+            "the scales given (--input-scales, --output-scales; 1 for a channel not given)"
+            if args.input_scales or args.output_scales
+            else "the plant's typical scales (sysid plants NAME lists them)"
+        )
+        print(f"frequency domain with inputs and outputs in {where}:")
     print(
         f"H-inf error {cmp.hinf_error:.4g} ({_fmt(100 * rel, '.3g')} % of ||G||inf, "
         f"at {cmp.hinf_error_omega:.4g} rad/s, {cmp.hinf_method}); "
@@ -432,7 +491,14 @@ def run(args: argparse.Namespace) -> int:
         model = source
         red, extra = _reduce(args, model)
         progress(f"comparing {red.full_order}- and {red.order}-state models ...")
-        cmp = compare(model.sys, red.sys, t_final=args.t_final)
+        # in the scales the model was balanced in, when given (as for a plant below)
+        cmp = compare(
+            model.sys,
+            red.sys,
+            t_final=args.t_final,
+            input_scales=_scales(args.input_scales, "--input-scales", int(model.sys.ninputs)),
+            output_scales=_scales(args.output_scales, "--output-scales", int(model.sys.noutputs)),
+        )
         reduced = _reduced_model(model, red, args, cmp)
         units = model.output_units
         summary = red.summary()

@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from reduction import freqresp
+from reduction import balanced_reduction, freqresp
 from sysid.cli import COMMANDS, main
 from sysid.cli.reduce import parse_coord
 from sysid.errors import OptionError
@@ -52,6 +52,7 @@ def files(tmp_path, mk):
     d = json.loads((tmp_path / "servo.json").read_text())
     d["state_names"] = ["x"] * len(d["A"])  # python-control would merge them into one state
     (tmp_path / "dup.json").write_text(json.dumps(d))
+    (tmp_path / "data.csv").write_text("t,u,y\n0,0,0\n")
     (tmp_path / "exists.json").write_text("{}")
     return tmp_path
 
@@ -142,6 +143,22 @@ def test_balanced_methods_and_json(capsys, files, method, order):
     assert set(d["comparison"]["step"]["max_error_pct"]) == {"x", "v"}
 
 
+def test_channel_scales_for_balancing_a_model_file(capsys, files):
+    """--input-scales/--output-scales balance a model file in typical sizes (the library's
+    input_scales/output_scales), and the comparison is in the same scales."""
+    out = files / "r.json"
+    argv = ["reduce", files / "servo.json", "--method", "bt", "--order", "2", "--output-scales", "0.01,0.1"]
+    code, stdout, err = run(capsys, [*argv, "--input-scales", "0.02", "--json", "-o", out])
+    assert code == 0, err
+    ref = balanced_reduction(load_model(files / "servo.json").sys, 2, input_scales=[0.02], output_scales=[0.01, 0.1])
+    np.testing.assert_allclose(freqresp(load_model(out).sys, [1.0, 30.0]), freqresp(ref.sys, [1.0, 30.0]), rtol=1e-9)
+    d = json.loads(stdout)
+    assert d["reduction"]["hsv"] == pytest.approx(list(ref.hsv), rel=1e-9)
+    assert d["comparison"]["scales"] == {"inputs": {"i": 0.02}, "outputs": {"x": 0.01, "v": 0.1}}
+    unscaled = balanced_reduction(load_model(files / "servo.json").sys, 2)
+    assert not np.allclose(unscaled.hsv, ref.hsv)  # the option changes the balancing
+
+
 def test_keep_unstable(capsys, files):
     out = files / "r.json"
     code, stdout, err = run(
@@ -199,6 +216,20 @@ CASES = [
     ),
     ("missing file", ["{d}/nope.json", "--method", "bt", "--order", "2"], "does not exist"),
     ("repeated names", ["{d}/dup.json", "--method", "bt", "--order", "2"], r"\['x'\] appear more than once"),
+    ("folder", ["{d}", "--method", "bt", "--order", "2"], "is a folder"),
+    ("data file", ["{d}/data.csv", "--method", "bt", "--order", "2"], "identify a model from it first"),
+    (
+        "coordinate twice",
+        ["{d}/servo.json", "--method", "spa", "--fast", "e", "--coord", "e=v", "--coord", "e=x"],
+        "defines 'e' twice",
+    ),
+    ("max-cond with bt", ["{d}/servo.json", "--method", "bt", "--order", "2", "--max-cond", "1e8"], "--max-cond only"),
+    ("scales with spa", ["{d}/servo.json", "--method", "spa", "--fast", "xf", "--input-scales", "1"], "bt and bt-dc"),
+    ("scales count", ["{d}/servo.json", "--method", "bt", "--order", "2", "--output-scales", "1"], "2 positive"),
+    ("scales sign", ["{d}/servo.json", "--method", "bt", "--order", "2", "--input-scales", "-1"], "1 positive number"),
+    ("scales text", ["{d}/servo.json", "--method", "bt", "--order", "2", "--input-scales", "a"], "comma-separated"),
+    ("scales on a plant", ["servo_cylinder", "--method", "bt", "--order", "2", "--input-scales", "1"], "model files"),
+    ("max-cond on a plant", ["servo_cylinder", "--method", "spa", "--split", "R2", "--max-cond", "1e8"], "model files"),
     (
         "both order and fast",
         ["{d}/servo.json", "--method", "spa", "--order", "2", "--fast", "xf"],
