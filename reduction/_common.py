@@ -48,11 +48,16 @@ STABILITY_TOL = 1e-9
 EIGENVALUE_ROUNDING = 1e3 * float(np.finfo(float).eps)
 
 
-def check_statespace(sys: Any, what: str = "sys") -> control.StateSpace:
+#: the largest matrix entry accepted: squares (Gramians, Hamiltonian pencils) stay finite
+_MAX_ENTRY = 1e150
+
+
+def check_statespace(sys: Any, what: str = "sys", *, static: bool = False) -> control.StateSpace:
     """Validate a state-space model given to a public function.
 
     Raises :class:`DimensionError` when it is not a :class:`control.StateSpace`, :class:`DataError`
-    when a matrix holds NaN or inf, and :class:`OptionError` when it has no states.
+    when a matrix holds NaN or inf, and :class:`OptionError` when it has no states (unless
+    ``static``: a reduced model may be a static gain).
     """
     if not isinstance(sys, control.StateSpace):
         raise DimensionError(
@@ -62,8 +67,13 @@ def check_statespace(sys: Any, what: str = "sys") -> control.StateSpace:
     for name in ("A", "B", "C", "D"):
         m = np.asarray(getattr(sys, name), dtype=float)
         if not np.all(np.isfinite(m)):
-            raise DataError(f"{what}.{name} holds NaN or inf entries; a model to reduce must be finite")
-    if sys.nstates == 0:
+            raise DataError(f"{what}.{name} holds NaN or inf entries; the model must be finite")
+        if m.size and float(np.max(np.abs(m))) > _MAX_ENTRY:
+            raise DataError(
+                f"{what}.{name} has an entry of {float(np.max(np.abs(m))):.3g}, whose square (the Gramians, "
+                f"the H-infinity norm) overflows; give the model in units that keep its entries below {_MAX_ENTRY:g}"
+            )
+    if sys.nstates == 0 and not static:
         raise OptionError(f"{what} is a static gain (no states); there is nothing to reduce")
     return sys
 

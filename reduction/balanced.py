@@ -415,6 +415,11 @@ def _reduce_stable(
     # eps * sigma_1 (absolute), so smaller ones are uncontrollable/unobservable directions
     tol = max(n, B.shape[1], C.shape[0]) * _EPS * (hsv[0] if hsv.size else 0.0)
     k = int(np.sum(hsv > tol))
+    if k == 0 and r > 0:
+        raise OptionError(
+            "every Hankel singular value of the stable part is zero: no input reaches its output through "
+            "the states (B or C is zero, or C does not see what B reaches): no state to keep; the model is its D"
+        )
     if r > k:
         raise OptionError(
             f"order {r} exceeds the numerically minimal order {k} of the stable part "

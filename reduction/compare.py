@@ -587,8 +587,7 @@ def compare(
         In the scaled units when scales are given (``input_scales``, ``output_scales``).
     """
     full = check_statespace(full, "full")
-    if not isinstance(reduced, control.StateSpace):
-        raise DimensionError(f"reduced must be a control.StateSpace, got {type(reduced).__name__}")
+    reduced = check_statespace(reduced, "reduced", static=True)
     if tuple(full.input_labels) != tuple(reduced.input_labels) or tuple(full.output_labels) != tuple(
         reduced.output_labels
     ):

@@ -182,8 +182,10 @@ def _s_plane(p: CArray, dt: float) -> CArray:
     """Continuous-time equivalents of poles (``ln z / dt`` for a discrete model)."""
     if dt == 0.0:
         return p
-    with np.errstate(divide="ignore"):
-        return np.log(p.astype(complex)) / dt
+    out = np.full(p.shape, complex(-math.inf, 0.0))  # z = 0: a deadbeat mode, infinitely fast
+    nz = p != 0
+    out[nz] = np.log(p[nz].astype(complex)) / dt
+    return out
 
 
 def _timescale(A: Array, Ar: Array, A22: Array, dt: float) -> TimeScale:
@@ -192,12 +194,19 @@ def _timescale(A: Array, Ar: Array, A22: Array, dt: float) -> TimeScale:
     fast = np.linalg.eigvals(A22)
     slow_rate = float(np.max(mode_rates(slow, dt))) if slow.size else 0.0
     fast_rate = float(np.min(mode_rates(fast, dt)))
-    # epsilon = fastest slow rate / slowest fast rate  [1, sec. 2.2, eq. 2.2.13]
-    eps = slow_rate / fast_rate if fast_rate > 0 else math.inf
+    # epsilon = fastest slow rate / slowest fast rate  [1, sec. 2.2, eq. 2.2.13]; deadbeat modes
+    # (z = 0, rate inf) on both sides are equally fast
+    if math.isinf(fast_rate):
+        eps = 1.0 if math.isinf(slow_rate) else 0.0
+    else:
+        eps = slow_rate / fast_rate if fast_rate > 0 else math.inf
     ps, pf = _s_plane(slow, dt), _s_plane(full, dt)
     shift = 0.0
     for p in ps:
-        d = np.abs(pf - p)
+        with np.errstate(invalid="ignore"):
+            d = np.abs(pf - p)
+        d[np.isinf(pf) & np.isinf(p)] = 0.0  # a deadbeat mode kept as one
+        d[np.isnan(d)] = math.inf
         j = int(np.argmin(d))
         scale = abs(pf[j])
         shift = max(shift, float(d[j] / scale) if scale > 0 else (0.0 if d[j] == 0 else math.inf))

@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from reduction import (
     balanced_reduction,
+    compare,
     freqresp,
     gramian_factors,
     hankel_singular_values,
@@ -461,6 +462,24 @@ BAD = [
         lambda mk: balanced_reduction(_nonminimal(), 2),
         OptionError,
         "numerically minimal order 1",
+    ),
+    (
+        "zero B",
+        lambda mk: balanced_reduction(statespace(-np.eye(3), np.zeros((3, 1)), np.ones((1, 3)), [[0.0]], 0), 1),
+        OptionError,
+        "every Hankel singular value of the stable part is zero",
+    ),
+    (
+        "entries whose squares overflow",
+        lambda mk: balanced_reduction(statespace(-np.eye(2), [[1e200], [1.0]], [[1.0, 1.0]], [[0.0]], 0), 1),
+        DataError,
+        r"sys.B has an entry of 1e\+200",
+    ),
+    (
+        "compare with a NaN reduced model",
+        lambda mk: compare(mk.random_stable(1, 3), statespace([[np.nan]], [[1.0]], [[1.0]], [[0.0]], 0)),
+        DataError,
+        "reduced.A holds NaN",
     ),
     ("unstable factor", lambda mk: lyapunov_factor([[1.0]], [[1.0]]), OptionError, "Hurwitz"),
     (

@@ -3,6 +3,8 @@ the time-scale diagnostic, participation factors, the fast-state suggestion, bad
 
 from __future__ import annotations
 
+import warnings
+
 import control
 import numpy as np
 import pytest
@@ -575,3 +577,18 @@ def test_the_newton_polish_brings_the_invariant_manifold_to_rounding():
         R = A21 + A22 @ K - K @ A11 - K @ A12 @ K
         worst = max(worst, np.linalg.norm(R) / (np.linalg.norm(A) * (1.0 + np.linalg.norm(K)) ** 2))
     assert worst < 1e-17
+
+
+def test_deadbeat_modes_give_a_finite_diagnostic_and_no_warning():
+    """z = 0 (a deadbeat mode) has rate inf: kept and removed deadbeat modes are equally fast
+    (epsilon 1), the pole shift of a deadbeat mode kept as one is 0, and numpy warns of nothing."""
+    sys = statespace(np.diag([0.0, 0.5, 0.0]), np.ones((3, 1)), np.ones((1, 3)), [[0.0]], 0.1,
+                     state_names=["a", "b", "c"])  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ts = residualize(sys, ["c"]).timescale
+    assert ts.epsilon == 1.0 and ts.pole_shift == 0.0
+    fast_only = statespace(np.diag([0.5, 0.0]), np.ones((2, 1)), np.ones((1, 2)), [[0.0]], 0.1, state_names=["s", "f"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert residualize(fast_only, ["f"]).timescale.epsilon == 0.0
