@@ -51,7 +51,7 @@ from reduction._common import (
     stable_mask,
     weighted,
 )
-from sysid.errors import DimensionError, OptionError, SolverError
+from sysid.errors import DataError, DimensionError, OptionError, SolverError
 from sysid.models import scale_states, state_scaling
 from sysid.signals import prbs
 
@@ -392,13 +392,17 @@ class Comparison:
         ``sigma_max(G - Gr) / sigma_max(G)`` on the grid.
     hinf_error : float
         ``||G - Gr||_inf``: exact (Hamiltonian method, :func:`hinf_norm`) when both models are
-        stable, else the grid maximum refined by a golden-section search around it (a lower
-        bound), as ``hinf_method`` says.
+        stable or share their unstable part, else the grid maximum refined by a golden-section
+        search around it (a lower bound), as ``hinf_method`` says.
     hinf_error_omega : float
         Where it is reached [rad/s].
-    hinf_method : {"hamiltonian", "grid"}
+    hinf_method : str
+        ``"hamiltonian"``; ``"hamiltonian (stable parts; the unstable parts are equal)"`` when both
+        models keep the same unstable part (then ``G - Gr`` is the stable parts' difference, exactly);
+        else ``"grid"``.
     hinf_full : float
-        ``||G||_inf`` (same method), to read ``hinf_error`` relatively.
+        ``||G||_inf`` (Hamiltonian), to read ``hinf_error`` relatively; ``inf`` when the full model
+        has unstable or marginal modes.
     peak_rel_error : float
         Largest ``rel_error`` on the grid, at ``peak_rel_error_omega`` [rad/s].
     peak_rel_error_omega : float
@@ -525,6 +529,44 @@ def _grid_norm(A: Array, B: Array, C: Array, D: Array, dt: float, omega: Array) 
             fd = f(d)
     best = max((float(sig[j]), float(omega[j])), (fc, math.exp(c)), (fd, math.exp(d)))
     return best
+
+
+def _error_of_kept_unstable_parts(full: control.StateSpace, red: control.StateSpace) -> tuple[float, float] | None:
+    """``||G - Gr||_inf`` exactly when both models have the same unstable part, else ``None``.
+
+    A reduction that keeps the unstable modes (``balanced_reduction(..., unstable='keep')``) leaves
+    ``G_u = Gr_u``, so ``G - Gr = G_s - Gr_s`` (:func:`~reduction.balanced.stable_unstable_split`),
+    whose norm the Hamiltonian method gives. A grid cannot: at a kept pole on the boundary (an
+    integrator, ``z = -1`` at the Nyquist frequency) both responses are infinite and their difference
+    is rounding. The unstable parts count as the same when their responses agree to 1e-8 at three
+    points off every pole (outside the circle, or right of the poles, that holds all of them).
+    """
+    from reduction.balanced import stable_unstable_split
+
+    try:
+        sf, sr = stable_unstable_split(full), stable_unstable_split(red)
+    except (OptionError, SolverError, DataError):
+        return None
+    uf, ur = sf.unstable, sr.unstable
+    if uf.nstates == 0 or uf.nstates != ur.nstates:
+        return None
+    dt = sample_time(full)
+    mf = [np.asarray(m, dtype=float) for m in (uf.A, uf.B, uf.C, uf.D)]
+    mr = [np.asarray(m, dtype=float) for m in (ur.A, ur.B, ur.C, ur.D)]
+    p = np.concatenate([np.linalg.eigvals(mf[0]), np.linalg.eigvals(mr[0])])
+    if dt > 0:
+        radius = 2.0 * float(np.max(np.abs(p))) + 1.0
+        pts = radius * np.exp(1j * np.array([0.3, 1.1, 2.3]))
+    else:
+        shift = 2.0 * float(np.max(p.real)) + 1.0 + float(np.max(np.abs(p)))
+        pts = shift + 1j * np.array([0.0, 1.0, 3.0]) * max(1.0, float(np.max(np.abs(p))))
+    Gf, Gr = _freqresp_mats(*mf, pts), _freqresp_mats(*mr, pts)
+    if not np.all(np.abs(Gf - Gr) <= 1e-8 * (np.abs(Gf) + np.abs(Gr)) + 1e-300):
+        return None
+    Ae, Be, Ce, De = _difference(sf.stable, sr.stable)
+    if Ae.shape[0] == 0:
+        return float(np.linalg.norm(De, 2)), 0.0
+    return hinf_norm(control.ss(Ae, Be, Ce, De, full.dt))
 
 
 def _difference(full: control.StateSpace, red: control.StateSpace) -> tuple[Array, Array, Array, Array]:
@@ -672,9 +714,14 @@ def compare(
         gfull = hinf_norm(full)[0]
         method = "hamiltonian"
     else:
-        hinf, hw = _grid_norm(Ae, Be, Ce, De, dt, w)
-        gfull = _grid_norm(*mats[0], dt, w)[0]
-        method = "grid"
+        # ||G||_inf is infinite for a model with unstable or marginal modes
+        full_stable = np.all(stable_mask(np.linalg.eigvals(mats[0][0]), dt > 0))
+        gfull = hinf_norm(full)[0] if full_stable else math.inf
+        exact = _error_of_kept_unstable_parts(full, reduced)
+        if exact is not None:
+            (hinf, hw), method = exact, "hamiltonian (stable parts; the unstable parts are equal)"
+        else:
+            (hinf, hw), method = _grid_norm(Ae, Be, Ce, De, dt, w), "grid"
     return Comparison(
         input_names=tuple(full.input_labels),
         output_names=tuple(full.output_labels),

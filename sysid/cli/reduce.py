@@ -474,8 +474,13 @@ def _print(args: argparse.Namespace, model: IdentifiedModel, red: Reduction, cmp
             else "the plant's typical scales (sysid plants NAME lists them)"
         )
         print(f"frequency domain with inputs and outputs in {where}:")
+    of_g = (
+        f"{_fmt(100 * rel, '.3g')} % of ||G||inf"
+        if math.isfinite(cmp.hinf_full)
+        else "||G||inf is infinite: unstable or marginal modes"
+    )
     print(
-        f"H-inf error {cmp.hinf_error:.4g} ({_fmt(100 * rel, '.3g')} % of ||G||inf, "
+        f"H-inf error {cmp.hinf_error:.4g} ({of_g}, "
         f"at {cmp.hinf_error_omega:.4g} rad/s, {cmp.hinf_method}); "
         f"peak relative error {100 * cmp.peak_rel_error:.3g} % at {cmp.peak_rel_error_omega:.4g} rad/s"
     )

@@ -23,7 +23,7 @@ __all__ = ["run_reduction"]
 def _figures(cmp: reduction.Comparison, w_max: float) -> dict[str, Any]:
     return {
         "freq_rel_error_pct": 100 * cmp.max_rel_error(w_max),
-        "hinf_error_rel": cmp.hinf_error / cmp.hinf_full if cmp.hinf_full > 0 else float("nan"),
+        "hinf_error_rel": cmp.hinf_error / cmp.hinf_full if 0 < cmp.hinf_full < float("inf") else float("nan"),
         "bandwidth_10pct": cmp.bandwidth,
         "step_max_error_pct": {o: float(np.max(cmp.step_max_error_pct[k])) for k, o in enumerate(cmp.output_names)},
         "step_nrmse_fit": {o: float(np.max(cmp.step_nrmse_fit[k])) for k, o in enumerate(cmp.output_names)},

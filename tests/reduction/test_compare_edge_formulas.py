@@ -24,6 +24,7 @@ import numpy as np
 import pytest
 
 from reduction import balanced_reduction, compare
+from reduction.compare import _difference, _grid_norm
 from sysid.models import statespace
 
 
@@ -85,8 +86,11 @@ def test_grid_hinf_error_is_refined_to_the_peak_between_grid_points():
     # points of a grid spaced by a factor 1.26
     G, Gr = integrator_and_resonance(1.0), integrator_and_resonance(0.8)
     grid = np.logspace(-2, 2, 41)
-    c = compare(G, Gr, omega=grid, t_final=10.0)
-    assert c.hinf_method == "grid"
+    # compare() sees that the unstable parts are equal and takes the Hamiltonian norm of the stable
+    # parts; the grid method is what it falls back on otherwise, tested here on the same difference
+    exact = compare(G, Gr, omega=grid, t_final=10.0)
+    assert exact.hinf_method == "hamiltonian (stable parts; the unstable parts are equal)"
+    hinf, w_hinf = _grid_norm(*_difference(G, Gr), 0.0, grid)
     peak = 0.2 / (2 * ZETA * math.sqrt(1 - ZETA**2))
     w_peak = W0 * math.sqrt(1 - 2 * ZETA**2)
     E = control.frequency_response(G - Gr, grid)  # python-control's parallel model and evaluation
@@ -97,9 +101,10 @@ def test_grid_hinf_error_is_refined_to_the_peak_between_grid_points():
     wd = np.linspace(w_peak - 5 * 2 * ZETA * W0, w_peak + 5 * 2 * ZETA * W0, 100_000)
     dense = np.abs(np.asarray(control.frequency_response(G - Gr, wd).complex)).max()
     assert dense == pytest.approx(peak, rel=1e-8)  # measured: 5.0e-9 below the closed form (the sag)
-    assert c.hinf_error == pytest.approx(dense, rel=1e-6)  # measured: 5.0e-9 above it
-    assert c.hinf_error == pytest.approx(peak, rel=1e-10)  # measured: 10.0005000375031, 6e-15 relative
-    assert c.hinf_error_omega == pytest.approx(w_peak, rel=1e-6)  # measured: 1.04989499 rad/s, 9e-11 relative
+    assert hinf == pytest.approx(dense, rel=1e-6)  # measured: 5.0e-9 above it
+    assert hinf == pytest.approx(peak, rel=1e-10)  # measured: 10.0005000375031, 6e-15 relative
+    assert w_hinf == pytest.approx(w_peak, rel=1e-6)  # measured: 1.04989499 rad/s, 9e-11 relative
+    assert exact.hinf_error == pytest.approx(peak, rel=1e-9) and exact.hinf_error_omega == pytest.approx(w_peak)
 
 
 # ---------------------------------------------------------------------------------------------

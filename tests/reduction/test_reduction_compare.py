@@ -8,6 +8,7 @@ import math
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.signal
 
 from reduction import balanced_reduction, compare, freqresp, hinf_norm, residualize
@@ -181,20 +182,47 @@ def test_max_rel_error_over_a_band():
         c.max_rel_error(1e-9)
 
 
-def test_unstable_models_use_the_grid_norm(mk):
-    # an integrator kept unchanged: ||G - Gr|| is finite, the Hamiltonian method does not apply
+def test_a_kept_unstable_part_gives_the_exact_error_and_a_changed_one_the_grid(mk):
+    """An integrator kept unchanged: G - Gr is the stable parts' difference, here
+    -1/((s + 1)(s + 100)), whose norm 0.01 (at w = 0) the Hamiltonian method gives exactly; a grid
+    only approaches it as w -> 0. ||G||_inf itself is infinite."""
     A = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -100.0]])
     sys = statespace(A, [[0.0], [0.0], [100.0]], [[1.0, 0.0, 0.0]], [[0.0]], 0, state_names=["p", "v", "i"])
     red = residualize(sys, ["i"])
     c = compare(sys, red.sys, t_final=5.0)
-    assert c.hinf_method == "grid"
-    # on the comparison's frequency range the refined grid value is the dense maximum (a lower
-    # bound of the norm, as documented: here the supremum 0.01 is approached only as w -> 0)
+    assert c.hinf_method == "hamiltonian (stable parts; the unstable parts are equal)"
+    assert c.hinf_error == pytest.approx(0.01, rel=1e-9) and c.hinf_full == math.inf
     w = np.logspace(math.log10(c.omega[0]), math.log10(c.omega[-1]), 100001)
     e = np.abs(freqresp(sys, w) - freqresp(red.sys, w))[:, 0, 0]
-    assert c.hinf_error == pytest.approx(e.max(), rel=1e-6)
-    assert c.hinf_error <= 0.01
-    assert c.summary()["frequency"]["hinf_method"] == "grid"
+    assert e.max() <= c.hinf_error * (1 + 1e-9)
+    # an integrator with another gain: G - Gr is unbounded at w = 0, and only the grid is left
+    other = statespace(np.asarray(red.sys.A), 1.1 * np.asarray(red.sys.B), np.asarray(red.sys.C), [[0.0]], 0,
+                       state_names=list(red.sys.state_labels))  # fmt: skip
+    g = compare(sys, other, t_final=5.0)
+    assert g.hinf_method == "grid" and g.summary()["frequency"]["hinf_method"] == "grid"
+    e = np.abs(freqresp(sys, w) - freqresp(other, w))[:, 0, 0]
+    assert g.hinf_error == pytest.approx(e.max(), rel=1e-6)  # the grid's lower bound, refined
+
+
+@pytest.mark.parametrize("method", ["truncate", "residualize"])
+def test_a_pole_at_the_nyquist_frequency_kept_by_balanced_reduction(mk, method):
+    """z = -1 sits on the comparison grid's last point (pi / dt), where both responses are infinite
+    and a grid's difference is rounding (on a reviewer's model: 1.55 against an a-priori bound of
+    0.94). With the unstable part kept, the error is the stable parts', and meets the bound."""
+    stable = mk.random_stable(3, 5, 2, 2, discrete=True, dt=0.1)
+    A = scipy.linalg.block_diag(np.asarray(stable.A), [[-1.0]])
+    B = np.vstack([np.asarray(stable.B), np.ones((1, stable.ninputs))])
+    C = np.hstack([np.asarray(stable.C), np.ones((stable.noutputs, 1))])
+    sys = statespace(A, B, C, np.asarray(stable.D), 0.1, input_names=stable.input_labels,
+                     output_names=stable.output_labels)  # fmt: skip
+    red = balanced_reduction(sys, 3, method=method, unstable="keep")
+    c = compare(sys, red.sys)
+    assert c.omega[-1] == pytest.approx(math.pi / 0.1)
+    assert c.hinf_method.startswith("hamiltonian (stable parts")
+    assert c.hinf_error <= red.error_bound * (1 + 1e-9)
+    # the stable part of sys is `stable`, and it is what was reduced
+    assert c.hinf_error == pytest.approx(compare(stable, balanced_reduction(stable, 2, method=method).sys).hinf_error,
+                                         rel=1e-6)  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------------------
