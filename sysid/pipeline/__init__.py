@@ -26,6 +26,7 @@ same bytes), ``report.md``, ``workbench.rrd``, ``timing.json`` (wall times), ``e
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import multiprocessing
 import os
@@ -34,10 +35,12 @@ import shutil
 import time
 import traceback
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import threadpoolctl
 
 from plants import get_plant, plant_names
 from sysid._lti import check_int
@@ -159,24 +162,18 @@ def run_workbench(config: RunConfig, *, progress: Callable[[str], None] = lambda
     folder.mkdir(parents=True)
     t_start = time.perf_counter()
     tasks = [(pname, folder / pname, config.quick, config.seed) for pname in names]
-    if jobs > 1:
-        # plants are independent: one process each, two at a time on a 2-core machine (spawned, so
-        # no BLAS or numba state is shared); results come back in the plants' order
-        ctx_mp = multiprocessing.get_context("spawn")
-        env = {v: os.environ.get(v) for v in _THREAD_VARS}
-        os.environ.update({v: "1" for v in _THREAD_VARS if env[v] is None})  # one BLAS thread per worker
-        try:
+    with _one_blas_thread():
+        if jobs > 1:
+            # plants are independent: one process each, two at a time on a 2-core machine (spawned,
+            # so no BLAS or numba state is shared); results come back in the plants' order
+            ctx_mp = multiprocessing.get_context("spawn")
             with concurrent.futures.ProcessPoolExecutor(max_workers=jobs, mp_context=ctx_mp) as pool:
                 # the slowest plants first, so that the two workers finish together
                 order = sorted(range(len(tasks)), key=lambda k: -_COST.get(tasks[k][0], 1.0))
                 futures = {k: pool.submit(_run_plant, tasks[k], _picklable(progress)) for k in order}
                 outcomes = [futures[k].result() for k in range(len(tasks))]
-        finally:
-            for v, old in env.items():
-                if old is None:
-                    os.environ.pop(v, None)
-    else:
-        outcomes = [_run_plant(t, progress) for t in tasks]
+        else:
+            outcomes = [_run_plant(t, progress) for t in tasks]
     runs: list[PlantRun] = []
     report: dict[str, Any] = {"run": {}, "plants": {}}
     failures: list[str] = []
@@ -257,6 +254,31 @@ _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: relative cost of each plant's steps (seconds measured on the 2-core machine): the scheduling order
 _COST = {"swashplate_pump": 16.0, "rotary_vane": 13.0, "vapor_compression": 10.0, "load_emulator": 10.0,
          "servo_cylinder": 7.5, "quarter_car": 5.5, "bicycle": 1.5}
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """One BLAS thread for the run, in this process and in the workers it spawns, unless the
+    environment sets a count (:data:`_THREAD_VARS`).
+
+    The count changes rounding: OpenBLAS's threaded kernels split sums differently, and
+    :func:`sysid._lti.block_rows` sizes the QR blocks by it. With the machine's threads in this
+    process, ``--jobs 1`` gave models 1e-15 apart from ``--jobs 2``'s, and a report that was not
+    byte-identical. The workers read the variables when they start; this process's BLAS has
+    started already, so threadpoolctl limits it.
+    """
+    env = {v: os.environ.get(v) for v in _THREAD_VARS}
+    os.environ.update({v: "1" for v in _THREAD_VARS if env[v] is None})
+    try:
+        if all(v is None for v in env.values()):
+            with threadpoolctl.threadpool_limits(limits=1):
+                yield
+        else:
+            yield
+    finally:
+        for v, old in env.items():
+            if old is None:
+                os.environ.pop(v, None)
 
 
 @dataclass(frozen=True)

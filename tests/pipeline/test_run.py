@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -88,9 +91,13 @@ def test_record_matches_the_report(quick_run, rrd_reader):
 
 
 def test_report_is_deterministic(quick_run, tmp_path):
+    """The same seed gives the same bytes, whether the plants run in two worker processes (the
+    fixture's run, on 2 cores) or in this one (jobs=1). Both with one BLAS thread: the suite sets
+    it, and a run sets it itself (next test); with two here, the identification figures differed
+    in the 15th digit."""
     _, folder = quick_run
     r = run_workbench(RunConfig(plants=("swashplate_pump", "bicycle"), quick=True, out=tmp_path, name="q",
-                                record=False))
+                                record=False, jobs=1))
     assert (r.folder / "report.json").read_bytes() == (folder / "report.json").read_bytes()
     for rec in ("prbs", "multisine", "steps"):
         a = folder / "swashplate_pump" / "datasets" / f"swashplate_pump_{rec}.csv"
@@ -197,3 +204,24 @@ def test_a_reduction_that_did_not_run_gives_its_reason():
 
     md = plant_markdown("bicycle", {"status": "ok", "reduction": {"available": False, "reason": "no split"}})
     assert "### Reduction\n\nNot run: no split" in md
+
+
+def test_the_run_limits_blas_to_one_thread_in_its_own_process():
+    """jobs=1 runs the plants in this process, whose BLAS started with the machine's threads; the
+    run limits it to one (the thread count changes rounding) and restores it and the environment
+    after. In a fresh interpreter without the thread variables that the suite's conftest sets."""
+    code = (
+        "import json, os, threadpoolctl\n"
+        "from sysid.pipeline import _THREAD_VARS, _one_blas_thread\n"
+        "def blas():\n"
+        "    return [i['num_threads'] for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas']\n"
+        "before = blas()\n"
+        "with _one_blas_thread():\n"
+        "    inside, env = blas(), [os.environ.get(v) for v in _THREAD_VARS]\n"
+        "print(json.dumps([before, inside, env, blas(), [os.environ.get(v) for v in _THREAD_VARS]]))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True).stdout
+    before, inside, env_inside, after, env_after = json.loads(out)
+    assert inside and all(n == 1 for n in inside) and env_inside == ["1", "1", "1"]
+    assert after == before and env_after == [None, None, None]
