@@ -23,7 +23,9 @@ __all__ = ["run_reduction"]
 def _figures(cmp: reduction.Comparison, w_max: float) -> dict[str, Any]:
     return {
         "freq_rel_error_pct": 100 * cmp.max_rel_error(w_max),
+        # nan when ||G||inf is infinite (an integrator, unstable modes): then the absolute error
         "hinf_error_rel": cmp.hinf_error / cmp.hinf_full if 0 < cmp.hinf_full < float("inf") else float("nan"),
+        "hinf_error": cmp.hinf_error,
         "bandwidth_10pct": cmp.bandwidth,
         "step_max_error_pct": {o: float(np.max(cmp.step_max_error_pct[k])) for k, o in enumerate(cmp.output_names)},
         "step_nrmse_fit": {o: float(np.max(cmp.step_nrmse_fit[k])) for k, o in enumerate(cmp.output_names)},

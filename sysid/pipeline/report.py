@@ -16,6 +16,17 @@ def _num(v: Any, digits: int = 1) -> str:
     return f"{v:.{digits}f}" if isinstance(v, int | float) else str(v)
 
 
+def _hinf_cell(r: dict[str, Any]) -> str:
+    """``||G - Gr||inf / ||G||inf``, or the absolute error where ``||G||inf`` is infinite."""
+    rel = r["hinf_error_rel"]
+    if isinstance(rel, int | float) and math.isfinite(rel):
+        return _num(rel, 4)
+    if "hinf_error" in r:
+        # no pipes: the cell is in a markdown table
+        return f"- (G has an integrator or unstable mode, so an infinite norm; H-inf error {_num(r['hinf_error'], 4)})"
+    return _num(rel, 4)
+
+
 def _fmt(v: Any, digits: int = 1) -> str:
     if isinstance(v, bool) or v is None:
         return "-" if v is None else ("yes" if v else "**no**")
@@ -157,7 +168,7 @@ def plant_markdown(name: str, p: dict[str, Any]) -> str:
                              "n": f"{r['n_full']}->{r['n_reduced']}",
                              "FRF error % (band)": _num(r["freq_rel_error_pct"], 2),
                              "within 10 % up to": _valid_to(r.get("bandwidth_10pct")),
-                             "H-inf error / H-inf": _num(r["hinf_error_rel"], 4)})
+                             "H-inf error / H-inf": _hinf_cell(r)})
         lines += [_table(rows), ""]
         inv = red.get("sp_invariant")
         if isinstance(inv, dict) and not inv.get("available", True):

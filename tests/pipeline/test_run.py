@@ -206,6 +206,19 @@ def test_a_reduction_that_did_not_run_gives_its_reason():
     assert "### Reduction\n\nNot run: no split" in md
 
 
+def test_reduction_rows_of_a_plant_with_an_integrator_give_the_absolute_error():
+    """||G||inf of a plant with an integrator is infinite: the row gives the absolute H-infinity
+    error instead of a ratio (and no '|' that would split the markdown cell)."""
+    from sysid.pipeline.report import plant_markdown
+
+    row = {"n_reduced": 1, "n_full": 3, "kept": ["psi"], "freq_rel_error_pct": 26.0, "bandwidth_10pct": 6.4}
+    red = {"sp": {**row, "hinf_error_rel": "nan", "hinf_error": 17.697}, "bt": {**row, "hinf_error_rel": 0.0771}}
+    md = plant_markdown("rotary_vane", {"status": "ok", "reduction": red})
+    sp, bt = (next(ln for ln in md.splitlines() if ln.startswith(f"| {k}")) for k in ("sp", "bt"))
+    assert "an integrator or unstable mode" in sp and "H-inf error 17.6970" in sp and sp.count("|") == 7
+    assert bt.endswith("| 0.0771 |")
+
+
 def test_the_run_limits_blas_to_one_thread_in_its_own_process():
     """jobs=1 runs the plants in this process, whose BLAS started with the machine's threads; the
     run limits it to one (the thread count changes rounding) and restores it and the environment
