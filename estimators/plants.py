@@ -9,11 +9,13 @@ input. The estimators need its one-sample map ``F`` and the noise of the rig tha
   ``nsub = ceil(dt / max_step)`` classical RK4 steps (the plant's own step bound); the EKF kernel is
   compiled once for every such plant. Any other plant (the vapour-compression cycle) is a discrete
   model: ``F`` is one call of the plant's own integrator (``plant.simulate`` over one interval,
-  LSODA for that plant), with the sample-and-hold Jacobians of its exact ``jacobians(x, u)``:
-  ``dF/dx = expm(A dt)``, ``dF/du = int_0^dt expm(A s) ds B`` (Van Loan, IEEE TAC 23(3), 1978,
-  eq. 1.14), both from one matrix exponential of ``[[A, B], [0, 0]] dt``. These are the exact
-  derivatives of the map of the plant linearised at the start of the interval; the plant's
-  Jacobian varies along the interval only as fast as the state does.
+  LSODA for that plant), and ``dF/dx``, ``dF/du`` are central differences of that map
+  (:mod:`estimators.nonlinear`, its Python path). Not the sample-and-hold Jacobian
+  ``expm(A(x_k) dt)`` of the plant linearised at the start of the interval: over the VCC's 1 s
+  sample the state crosses its fast refrigerant modes (up to 26 1/s), and on the rig's PRBS that
+  linearisation had an unstable pair (|lambda| 1.81 against the map's 0.96), so the EKF's NEES
+  was 546 for 11 states (central differences: 7.6) over 100 samples. The output Jacobian is
+  the plant's own: ``h`` is instantaneous.
 - :func:`plant_linear_model`: a :class:`~estimators.kalman.LinearGaussianModel` of the plant
   linearised at an operating point and discretised with the zero-order hold
   (``control.sample_system(sys, dt, "zoh")``), mapping ``u - u0`` to ``y - y0``. Its states are
@@ -269,20 +271,9 @@ def sample_and_hold(A: ArrayLike, B: ArrayLike, dt: float) -> tuple[Array, Array
 # the nonlinear model of a plant
 # ---------------------------------------------------------------------------------------------
 def _discrete_maps(plant: Plant, dt: float) -> dict[str, Callable[..., None]]:
-    """``f``, ``h`` and their Jacobians of a plant integrated by its own integrator."""
+    """``F`` (one interval of the plant's own integrator), ``h`` and ``dh/dx``; the map's Jacobians
+    are left to central differences of ``F`` (module docstring)."""
     exact = type(plant).jacobians is not Plant.jacobians
-    cache: dict[str, Any] = {"key": None}
-
-    def linearised(x: Array, u: Array) -> tuple[Array, Array, Array]:
-        """``(dF/dx, dF/du, dh/dx)`` at ``(x, u)``, computed once per point (the EKF asks for the
-        first two at the same filtered estimate)."""
-        key = (x.tobytes(), u.tobytes())
-        if cache["key"] != key:
-            J = plant.jacobians(x, u) if exact else None
-            A, B, C, D = J if J is not None else plant.numerical_jacobians(x, u)
-            Phi, Gam = sample_and_hold(A, B, dt)
-            cache.update(key=key, value=(Phi, Gam, np.asarray(C, dtype=np.float64)))
-        return cache["value"]
 
     def f(x: Array, u: Array, p: Array, out: Array) -> None:
         out[:] = plant.simulate(x, u.reshape(1, -1), dt)[1]
@@ -290,25 +281,11 @@ def _discrete_maps(plant: Plant, dt: float) -> dict[str, Callable[..., None]]:
     def h(x: Array, u: Array, p: Array, out: Array) -> None:
         out[:] = plant.output(x, u)
 
-    def f_jacobian(x: Array, u: Array, p: Array, J: Array) -> None:
-        J[:, :] = linearised(x, u)[0]
-
-    def f_input_jacobian(x: Array, u: Array, p: Array, G: Array) -> None:
-        G[:, :] = linearised(x, u)[1]
-
     def h_jacobian(x: Array, u: Array, p: Array, H: Array) -> None:
-        if exact:
-            H[:, :] = np.asarray(plant.jacobians(x, u)[2], dtype=np.float64)
-        else:
-            H[:, :] = plant.numerical_jacobians(x, u)[2]
+        J = plant.jacobians(x, u) if exact else None
+        H[:, :] = np.asarray(J[2], dtype=np.float64) if J is not None else plant.numerical_jacobians(x, u)[2]
 
-    return {
-        "f": f,
-        "h": h,
-        "f_jacobian": f_jacobian,
-        "f_input_jacobian": f_input_jacobian,
-        "h_jacobian": h_jacobian,
-    }
+    return {"f": f, "h": h, "h_jacobian": h_jacobian}
 
 
 def plant_model(

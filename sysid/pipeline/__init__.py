@@ -252,7 +252,7 @@ def _move_into_place(stage: Path, final: Path, force: bool) -> None:
 #: environment variables that set the BLAS and OpenMP thread counts
 _THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 #: relative cost of each plant's steps (seconds measured on the 2-core machine): the scheduling order
-_COST = {"swashplate_pump": 16.0, "rotary_vane": 13.0, "vapor_compression": 10.0, "load_emulator": 10.0,
+_COST = {"swashplate_pump": 16.0, "rotary_vane": 13.0, "vapor_compression": 40.0, "load_emulator": 10.0,
          "servo_cylinder": 7.5, "quarter_car": 5.5, "bicycle": 1.5}
 
 

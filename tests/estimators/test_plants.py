@@ -4,13 +4,16 @@ noise, measured-output selection and smoothers they use, the plant builders, and
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import warnings
+from pathlib import Path
 
 import control
 import numpy as np
 import pytest
+import scipy.linalg
 from numpy.testing import assert_allclose
 
 from estimators.consistency import from_statistic
@@ -38,6 +41,8 @@ from sysid.errors import (
     SolverError,
 )
 from sysid.io import load_experiment, write_dataset
+
+ROOT = Path(__file__).resolve().parents[2]
 
 #: 16-bit incremental encoder (the rig's, plants.rotary_vane.ENCODER): 9.6e-5 rad per count
 COUNT = 2.0 * math.pi / 2**16
@@ -184,23 +189,49 @@ def test_compiled_plant_model_is_the_plants_own_integration():
         assert_allclose(maps.points(P, u), np.vstack([maps.f(r, u, False)[0] for r in P]), rtol=1e-15)
 
 
-def test_python_plant_model_and_its_sample_and_hold_jacobians():
+def test_python_plant_model_differentiates_its_own_map():
+    """The VCC's map F is one LSODA interval; its Jacobians are central differences of F. At rest
+    they are the zero-order hold of the linearisation (to 0.5 % of the largest entry in the states'
+    scales: measured 0.30 %, the differences' noise on LSODA's 1e-7 tolerance). On the rig's PRBS
+    (sample 50) they match central differences of F integrated at rtol 1e-11 to 1e-3 of the largest
+    entry (measured 4e-4): spectral radius 0.959, where expm(A(x_k) dt), the plant linearised at the
+    start of the sample, has 1.81 (it made the EKF's NEES 546 for 11 states over 100 samples)."""
     plant = get_plant("vapor_compression")
     op = plant.operating_point()
+    s = plant.state_scale
     R = np.diag(plant.output_scale**2) * 1e-4
     m = plant_model(plant, 1.0, R=R, disturbance={"N": 0.5})
     assert m.time == "discrete" and not m.compiled and m.nsub == 1
+    assert m.f_jacobian is None and m.f_input_jacobian is None  # central differences of F
     maps = _Maps(m, op.x, op.u)
     assert not maps.fast
     out, Phi = maps.f(op.x, op.u, True)
     assert_allclose(out, plant.step(op.x, op.u, 1.0), rtol=1e-12)
     G = maps.input_gain(op.x, op.u)
     sysd = control.sample_system(plant.linearize(op), 1.0, "zoh")
-    # expm of the same Jacobian (scipy, the same Pade approximant) inside control and here: 1e-10
-    # of the largest entry covers the scaling-and-squaring rounding of a matrix of norm 2e5
-    for a, b in ((Phi, sysd.A), (G, sysd.B)):
-        b = np.asarray(b)
-        assert_allclose(a, b, atol=1e-10 * np.max(np.abs(b)))
+
+    def scaled_error(J, ref, right):
+        E, N = (M / s[:, None] * right[None, :] for M in (J - ref, ref))
+        return float(np.abs(E).max() / np.abs(N).max())
+
+    assert scaled_error(Phi, np.asarray(sysd.A), s) < 5e-3
+    assert scaled_error(G[:, :1], np.asarray(sysd.B)[:, :1], np.ones(1)) < 5e-3  # the noisy input N
+    # a transient state of the rig's PRBS
+    exp = load_experiment(ROOT / "datasets" / "vapor_compression_prbs", samples=slice(0, 100))
+    x, u = exp.x_true[50].copy(), exp.u[50].copy()
+    Phi = _Maps(m, x, u).f(x, u, True)[1]
+    tight = dataclasses.replace(plant.integrator, rtol=1e-11, atol_scale=1e-11)
+    ref = np.empty((plant.nx, plant.nx))
+    for j in range(plant.nx):
+        h = 1e-4 * max(abs(x[j]), s[j])
+        hi, lo = x.copy(), x.copy()
+        hi[j], lo[j] = x[j] + h, x[j] - h
+        ref[:, j] = (plant.step(hi, u, 1.0, integrator=tight) - plant.step(lo, u, 1.0, integrator=tight)) / (2 * h)
+    assert scaled_error(Phi, ref, s) < 1e-3
+    rho = float(np.max(np.abs(np.linalg.eigvals(Phi))))
+    assert rho == pytest.approx(float(np.max(np.abs(np.linalg.eigvals(ref)))), rel=1e-4) and rho < 1.0
+    A = np.asarray(plant.jacobians(x, u)[0])
+    assert np.max(np.abs(np.linalg.eigvals(scipy.linalg.expm(A)))) > 1.5  # the start-point linearisation
     with pytest.raises(OptionError, match="nsub applies to compiled plants"):
         plant_model(plant, 1.0, R=R, nsub=4)
 
