@@ -105,6 +105,8 @@ def build(args: argparse.Namespace) -> tuple[Plant, Excitation, dict[str, Sensor
             "may hold (about 1.6 kB of memory each while simulating); shorten --duration or raise --dt"
         )
     sensors = dict(rd.sensors)
+    if args.ideal_sensors and args.snr is not None:
+        raise OptionError("--snr sets the sensors' noise and --ideal-sensors removes it; give one of them")
     if args.ideal_sensors:
         sensors = {}
     elif args.snr is not None:

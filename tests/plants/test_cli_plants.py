@@ -74,6 +74,8 @@ CASES = [
     ("no such protocol", ["generate", "swashplate_pump", "--test", "friction", "-o", "{d}/x"], "no friction test"),
     ("existing output", ["generate", "servo_cylinder", "--duration", "0.1", "-o", "{d}/exists"], "--force"),
     ("missing folder", ["generate", "servo_cylinder", "--duration", "0.1", "-o", "{d}/no/x"], "does not exist"),
+    ("snr with ideal sensors", ["generate", "bicycle", "--snr", "20", "--ideal-sensors", "-o", "{d}/x"],
+     "give one of them"),
     ("unknown plant to describe", ["plants", "nope"], "unknown plant"),
     ("datasets of an unknown plant", ["datasets", "--plants", "nope", "--out", "{d}"], "unknown plant"),
     ("datasets check without a manifest", ["datasets", "--check", "--out", "{d}"], "MANIFEST.json does not exist"),
