@@ -51,6 +51,7 @@ from reduction._common import (
     stable_mask,
     weighted,
 )
+from reduction.balanced import stable_unstable_split
 from sysid.errors import DataError, DimensionError, OptionError, SolverError
 from sysid.models import scale_states, state_scaling
 from sysid.signals import prbs
@@ -541,8 +542,6 @@ def _error_of_kept_unstable_parts(full: control.StateSpace, red: control.StateSp
     is rounding. The unstable parts count as the same when their responses agree to 1e-8 at three
     points off every pole (outside the circle, or right of the poles, that holds all of them).
     """
-    from reduction.balanced import stable_unstable_split
-
     try:
         sf, sr = stable_unstable_split(full), stable_unstable_split(red)
     except (OptionError, SolverError, DataError):
