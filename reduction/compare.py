@@ -703,19 +703,16 @@ def compare(
         f = (rel_tol - r0) / (r1 - r0) if math.isfinite(r1) and r1 != r0 else 0.0
         bw = float(math.exp(math.log(w[k - 1]) + f * (math.log(w[k]) - math.log(w[k - 1]))))
     Ae, Be, Ce, De = _difference(full, reduced)
-    both_stable = all(
-        s.nstates == 0 or np.all(stable_mask(np.linalg.eigvals(np.asarray(s.A, dtype=float)), dt > 0))
-        for s in (full, reduced)
+    full_stable, red_stable = (
+        m[0].size == 0 or bool(np.all(stable_mask(np.linalg.eigvals(m[0]), dt > 0))) for m in mats
     )
-    if both_stable:
+    # ||G||_inf is infinite for a model with unstable or marginal modes
+    gfull = hinf_norm(full)[0] if full_stable else math.inf
+    if full_stable and red_stable:
         err_sys = control.ss(Ae, Be, Ce, De, full.dt)
         hinf, hw = hinf_norm(err_sys) if Ae.shape[0] else (float(np.linalg.norm(De, 2)), 0.0)
-        gfull = hinf_norm(full)[0]
         method = "hamiltonian"
     else:
-        # ||G||_inf is infinite for a model with unstable or marginal modes
-        full_stable = np.all(stable_mask(np.linalg.eigvals(mats[0][0]), dt > 0))
-        gfull = hinf_norm(full)[0] if full_stable else math.inf
         exact = _error_of_kept_unstable_parts(full, reduced)
         if exact is not None:
             (hinf, hw), method = exact, "hamiltonian (stable parts; the unstable parts are equal)"
