@@ -33,7 +33,7 @@ import numpy as np
 
 from reduction import Manifold, Reduction, balanced_reduction, compare, residualize, suggest_fast
 from reduction.compare import Comparison
-from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, progress
+from sysid.cli._common import Formatter, add_output_args, check_output, emit_json, parse_floats, progress
 from sysid.errors import OptionError
 from sysid.models import IdentifiedModel, load_model, save_model
 
@@ -154,17 +154,16 @@ def _coords(texts: list[str]) -> dict[str, dict[str, float]] | None:
     return out or None
 
 
-def _scales(text: str | None, option: str, n: int) -> list[float] | None:
-    """``--input-scales``/``--output-scales``: ``n`` positive numbers, comma-separated."""
-    if text is None:
-        return None
-    try:
-        vals = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise OptionError(f"{option} {text!r} must be comma-separated numbers, e.g. 1e5,2.5") from None
-    if len(vals) != n or not all(math.isfinite(v) and v > 0 for v in vals):
-        raise OptionError(f"{option} {text!r} must be {n} positive numbers, one per channel, in its units")
-    return vals
+def _scales(args: argparse.Namespace, sys: Any) -> tuple[list[float] | None, list[float] | None]:
+    """``--input-scales``, ``--output-scales``: one positive number per channel each, or None."""
+    out: list[list[float] | None] = []
+    for text, option, n in ((args.input_scales, "--input-scales", int(sys.ninputs)),
+                            (args.output_scales, "--output-scales", int(sys.noutputs))):  # fmt: skip
+        vals = None if text is None else parse_floats(text, option)
+        if vals is not None and (len(vals) != n or not all(math.isfinite(v) and v > 0 for v in vals)):
+            raise OptionError(f"{option} {text!r} must be {n} positive numbers, one per channel, in its units")
+        out.append(vals)
+    return out[0], out[1]
 
 
 def _names(text: str, option: str) -> list[str]:
@@ -197,7 +196,9 @@ def _load_source(text: str) -> IdentifiedModel | Any:
     )
 
 
-def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction, dict[str, Any]]:
+def _reduce(
+    args: argparse.Namespace, model: IdentifiedModel, scales: tuple[list[float] | None, list[float] | None]
+) -> tuple[Reduction, dict[str, Any]]:
     sys = model.sys
     extra: dict[str, Any] = {}
     plant_only = [
@@ -248,8 +249,8 @@ def _reduce(args: argparse.Namespace, model: IdentifiedModel) -> tuple[Reduction
             args.order,
             method="truncate" if args.method == "bt" else "residualize",
             unstable="keep" if args.keep_unstable else "error",
-            input_scales=_scales(args.input_scales, "--input-scales", int(sys.ninputs)),
-            output_scales=_scales(args.output_scales, "--output-scales", int(sys.noutputs)),
+            input_scales=scales[0],
+            output_scales=scales[1],
         )
     return red, extra
 
@@ -494,16 +495,12 @@ def run(args: argparse.Namespace) -> int:
     source = _load_source(args.source)
     if isinstance(source, IdentifiedModel):
         model = source
-        red, extra = _reduce(args, model)
+        # parsed once, for the balancing and the comparison (spa refuses them in _reduce)
+        scales = _scales(args, model.sys) if args.method in ("bt", "bt-dc") else (None, None)
+        red, extra = _reduce(args, model, scales)
         progress(f"comparing {red.full_order}- and {red.order}-state models ...")
         # in the scales the model was balanced in, when given (as for a plant below)
-        cmp = compare(
-            model.sys,
-            red.sys,
-            t_final=args.t_final,
-            input_scales=_scales(args.input_scales, "--input-scales", int(model.sys.ninputs)),
-            output_scales=_scales(args.output_scales, "--output-scales", int(model.sys.noutputs)),
-        )
+        cmp = compare(model.sys, red.sys, t_final=args.t_final, input_scales=scales[0], output_scales=scales[1])
         reduced = _reduced_model(model, red, args, cmp)
         units = model.output_units
         summary = red.summary()
